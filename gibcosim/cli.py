@@ -69,7 +69,7 @@ def _cmd_regress(args: argparse.Namespace) -> int:
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
-    from gibcosim.anfis_train import train_main
+    from gibcosim.fnn_train import train_main
 
     return train_main(args)
 

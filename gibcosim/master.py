@@ -153,7 +153,8 @@ def dependency_levels(units: Mapping[str, Unit], connections: Sequence[Connectio
             return depth[node]
         if node in on_stack:
             cycle = stack[on_stack[node]:] + [node]
-            raise AlgebraicLoopError([f"{u}.{v}" for u, v in cycle])
+            # the search walks against the data flow; report the cycle along it
+            raise AlgebraicLoopError([f"{u}.{v}" for u, v in reversed(cycle)])
         on_stack[node] = len(stack)
         stack.append(node)
         d = 0

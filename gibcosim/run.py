@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import platform
 import sys
 import time
@@ -10,6 +11,8 @@ from dataclasses import dataclass
 from importlib import metadata as importlib_metadata
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from gibcosim.master import RunResult
 from gibcosim.metrics import DOFS, FORCES, compute_metrics
@@ -81,8 +84,19 @@ def _metric_units(scen: Scenario) -> tuple[str | None, str | None]:
     return plant, controller
 
 
+def _finite(obj: Any) -> Any:
+    """JSON has no inf/NaN: write them as null (a failed run may have overflowed)."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite(v) for v in obj]
+    return obj
+
+
 def _write_json(path: Path, obj: Any) -> None:
-    path.write_text(json.dumps(obj, indent=2, sort_keys=False, allow_nan=False, default=str) + "\n")
+    path.write_text(json.dumps(_finite(obj), indent=2, allow_nan=False, default=str) + "\n")
 
 
 def run_scenario(path: str | Path, out_dir: str | Path | None = None, *, plots: bool = True,
@@ -150,8 +164,9 @@ def run_scenario(path: str | Path, out_dir: str | Path | None = None, *, plots: 
     metrics: dict[str, Any] = {}
     if plant is not None and recorder.rows > 1:
         band = {k: float(v) for k, v in scen.metrics.get("settle_band", {}).items()}
-        metrics = compute_metrics(data, plant, controller, scen.setpoint, band,
-                                  float(scen.metrics.get("after", 0.0)))
+        with np.errstate(all="ignore"):  # a failed run may hold overflowed values
+            metrics = compute_metrics(data, plant, controller, scen.setpoint, band,
+                                      float(scen.metrics.get("after", 0.0)))
     metrics["status"] = result.status
     _write_json(out / "metrics.json", metrics)
     written: list[Path] = []

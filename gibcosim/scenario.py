@@ -341,7 +341,8 @@ def load_scenario(path: str | Path, *, describe: bool = True) -> Scenario:
     record_doc = doc.get("record")  # None: every output
     if isinstance(record_doc, str):
         record_doc = [record_doc]
-    if record_doc is not None and not isinstance(record_doc, list) or not all(isinstance(r, str) for r in record_doc):
+    if record_doc is not None and (not isinstance(record_doc, list)
+                                   or not all(isinstance(r, str) for r in record_doc)):
         raise ld.error("record", f"expected a list of 'unit.variable' patterns, found {record_doc!r}")
 
     events_doc = doc.get("events", [])

@@ -405,7 +405,7 @@ class NativeUnit(Unit):
             self.compute_outputs(self.time if self.time is not None else 0.0)
             self._dirty = False
             if not np.all(np.isfinite(self.values)):
-                bad = [f"{self.name}.{v.name} = {self.values[v.vr]!r}" for v in self._vars
+                bad = [f"{self.name}.{v.name} = {float(self.values[v.vr])!r}" for v in self._vars
                        if not math.isfinite(self.values[v.vr])]
                 raise UnitError(self.name, "get", f"non-finite output value: {', '.join(bad)}", self.time)
         return self.values[refs]

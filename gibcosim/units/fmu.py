@@ -117,6 +117,39 @@ def inspect_fmu(path: Path, fmi_type: str = "CoSimulation"):
     return md
 
 
+#: FMI 2 log lines by instance name. fmpy's varargs logger proxy keeps one global Python
+#: callback, so every FMI 2 instance shares one callbacks struct and messages are
+#: dispatched here by the instance name the FMU passes back.
+_FMI2_LOGS: dict[str, deque] = {}
+_FMI2_CALLBACKS = None
+
+
+def _fmi2_log(env, instance, status, category, message) -> None:
+    name = instance.decode("utf-8", "replace") if isinstance(instance, bytes) else str(instance)
+    log = _FMI2_LOGS.get(name)
+    if log is not None:
+        text = message.decode("utf-8", "replace") if isinstance(message, bytes) else str(message)
+        cat = category.decode("utf-8", "replace") if isinstance(category, bytes) else str(category)
+        log.append(f"[{_status_name(int(status))}] {cat}: {text}".strip())
+
+
+def _fmi2_callbacks():
+    global _FMI2_CALLBACKS
+    if _FMI2_CALLBACKS is None:
+        from fmpy import calloc, free
+        from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
+                               fmi2CallbackLoggerTYPE)
+        from fmpy.logging import addLoggerProxy
+
+        cb = fmi2CallbackFunctions()
+        cb.logger = fmi2CallbackLoggerTYPE(_fmi2_log)
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        addLoggerProxy(ctypes.byref(cb))
+        _FMI2_CALLBACKS = cb
+    return _FMI2_CALLBACKS
+
+
 def _causality(value: str) -> Causality | None:
     return {
         "parameter": Causality.PARAMETER, "calculatedParameter": Causality.LOCAL,
@@ -201,20 +234,12 @@ class FmuUnit(Unit):
             self._b_event, self._b_term, self._b_early = (ctypes.c_bool(), ctypes.c_bool(), ctypes.c_bool())
             self._last_t = ctypes.c_double()
         else:
-            from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                                   fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Real, fmi2ValueReference)
-            from fmpy import calloc, free
-            from fmpy.logging import addLoggerProxy
+            from fmpy.fmi2 import FMU2Slave, fmi2Real, fmi2ValueReference
 
             self._fmu = FMU2Slave(guid=md.guid, unzipDirectory=self._tmpdir,
                                   modelIdentifier=md.coSimulation.modelIdentifier, instanceName=self.name)
-            cb = fmi2CallbackFunctions()
-            cb.logger = fmi2CallbackLoggerTYPE(self._logger)
-            cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-            cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-            addLoggerProxy(ctypes.byref(cb))
-            self._callbacks = cb  # keep alive as long as the instance
-            self._fmu.instantiate(callbacks=cb)
+            _FMI2_LOGS[self.name] = self._log
+            self._fmu.instantiate(callbacks=_fmi2_callbacks())
             self._vr_type, self._real_type = fmi2ValueReference, fmi2Real
             f = self._fmu._functions
             self._c_get, self._c_set, self._c_step = f["fmi2GetReal"], f["fmi2SetReal"], f["fmi2DoStep"]
@@ -377,6 +402,8 @@ class FmuUnit(Unit):
                 except Exception:
                     pass
         finally:
+            if _FMI2_LOGS.get(self.name) is self._log:
+                del _FMI2_LOGS[self.name]
             self._fmu = None
             self._component = None
             self._cleanup()

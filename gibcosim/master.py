@@ -182,6 +182,7 @@ class _Transfer:
     offset: np.ndarray
     buffer: np.ndarray
     modified: bool = False
+    check: bool = True
 
 
 @dataclass
@@ -277,33 +278,34 @@ class Execution:
             dst_refs = np.array([dst.variable(c.dst_var).vr for c in conns], dtype=np.int64)
             n = len(conns)
             tr = _Transfer(src, dst, src.accessor(src_refs), dst.accessor(dst_refs), [str(c) for c in conns],
-                           dst_refs, np.ones(n), np.zeros(n), np.zeros(n))
+                           dst_refs, np.ones(n), np.zeros(n), np.zeros(n), check=not src.checks_finite_outputs)
             self._transfers.append(tr)
             for i, c in enumerate(conns):
                 self._input_slot[(c.dst, c.dst_var)] = (tr, i)
         self._schedule = [(u, int(self.every.get(name, 1))) for name, u in self.units.items()]
 
     def _transfer_gauss_seidel(self) -> None:
+        isfinite = math.isfinite
         for tr in self._transfers:
             values = tr.src.get_into(tr.src_acc)
+            if tr.check and not isfinite(values.sum()):
+                self._non_finite(tr, values)
             if tr.modified:
                 np.multiply(values, tr.scale, out=tr.buffer)
                 tr.buffer += tr.offset
                 values = tr.buffer
-            if not math.isfinite(values.sum()):
-                self._non_finite(tr, values)
             tr.dst.set_from(tr.dst_acc, values)
 
     def _transfer_jacobi(self) -> None:
         for tr in self._transfers:
             values = tr.src.get_into(tr.src_acc)
+            if tr.check and not math.isfinite(values.sum()):
+                self._non_finite(tr, values)
             if tr.modified:
                 np.multiply(values, tr.scale, out=tr.buffer)
                 tr.buffer += tr.offset
             else:
                 tr.buffer[:] = values
-            if not math.isfinite(tr.buffer.sum()):
-                self._non_finite(tr, tr.buffer)
         for tr in self._transfers:
             tr.dst.set_from(tr.dst_acc, tr.buffer)
 

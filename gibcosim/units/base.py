@@ -112,6 +112,9 @@ class Unit(ABC):
         Instance name (the unit's key in the scenario).
     """
 
+    #: True if the unit itself rejects non-finite outputs (the master then skips its check).
+    checks_finite_outputs = False
+
     def __init__(self, name: str) -> None:
         self.name = name
         self.phase = Phase.INSTANTIATED
@@ -387,6 +390,27 @@ class NativeUnit(Unit):
     def param(self, name: str) -> float:
         """Value of a variable by name (for use outside the hot path)."""
         return float(self.values[self.index[name]])
+
+    # ---- hot path ----------------------------------------------------------------
+    checks_finite_outputs = True
+
+    def accessor(self, refs: np.ndarray) -> tuple[np.ndarray, bool]:
+        refs = np.asarray(refs, dtype=np.int64)
+        return refs, bool(self._param_mask[refs].any())
+
+    def get_into(self, acc: tuple[np.ndarray, bool]) -> np.ndarray:
+        if self.phase is not Phase.STEPPING and self.phase is not Phase.INITIALIZING:
+            self._require("get", *_GET_SET_PHASES)
+        if self._dirty:
+            return self._guard("get", self._get, acc[0])
+        return self.values[acc[0]]
+
+    def set_from(self, acc: tuple[np.ndarray, bool], values: np.ndarray) -> None:
+        if self.phase is not Phase.STEPPING or acc[1]:
+            self.set(acc[0], values)  # the checked path: call order, parameters while stepping
+            return
+        self.values[acc[0]] = values
+        self._dirty = True
 
     # ---- hooks -------------------------------------------------------------------
     def _exit_initialization(self) -> None:

@@ -70,34 +70,34 @@ class PidController(NativeUnit):
         names = [n for n, _ in FORCES]
         inputs = [n for n, _ in MEASUREMENTS + SETPOINTS]
         super().__init__(name, dp_controller_specs(extra), feedthrough={n: inputs for n in names})
-        self._integral = np.zeros(3)
-        self._error = np.zeros(3)
-        self._rate = np.zeros(3)
+        self._integral = [0.0, 0.0, 0.0]
+        self._kp, self._ki, self._kd = self.Kp.tolist(), self.Ki.tolist(), self.Kd.tolist()
         self._in = np.array([self.index[n] for n, _ in MEASUREMENTS + SETPOINTS])
         self._out = np.array([self.index[n] for n in names] + [self.index[f"int_{k}"] for k in "x y psi".split()])
 
-    def _errors(self) -> None:
-        x, y, psi, u, v, r, xd, yd, psid = self.values[self._in]
+    def _errors(self) -> tuple[float, float, float, float, float, float]:
+        # plain floats: for 3-vectors, Python arithmetic beats numpy's per-call overhead
+        x, y, psi, u, v, r, xd, yd, psid = self.values[self._in].tolist()
         ex, ey, epsi = xd - x, yd - y, wrap_angle(psid - psi)
         c, s = math.cos(psi), math.sin(psi)
         if self.frame == "body":
-            self._error[:] = (c * ex + s * ey, -s * ex + c * ey, epsi)
-            self._rate[:] = (-u, -v, -r)
-        else:
-            self._error[:] = (ex, ey, epsi)
-            self._rate[:] = (-(c * u - s * v), -(s * u + c * v), -r)
+            return c * ex + s * ey, -s * ex + c * ey, epsi, -u, -v, -r
+        return ex, ey, epsi, -(c * u - s * v), -(s * u + c * v), -r
 
     def compute_outputs(self, t: float) -> None:
-        self._errors()
-        tau = self.Kp * self._error + self.Ki * self._integral + self.Kd * self._rate
-        self.values[self._out] = np.concatenate((tau, self._integral))
+        e1, e2, e3, d1, d2, d3 = self._errors()
+        kp, ki, kd, i = self._kp, self._ki, self._kd, self._integral
+        self.values[self._out] = (kp[0] * e1 + ki[0] * i[0] + kd[0] * d1,
+                                  kp[1] * e2 + ki[1] * i[1] + kd[1] * d2,
+                                  kp[2] * e3 + ki[2] * i[2] + kd[2] * d3, i[0], i[1], i[2])
 
     def advance(self, t: float, h: float) -> None:
-        self._errors()
-        self._integral += h * self._error
+        e1, e2, e3, _, _, _ = self._errors()
+        i = self._integral
+        self._integral = [i[0] + h * e1, i[1] + h * e2, i[2] + h * e3]
 
-    def save_extra(self) -> np.ndarray:
-        return self._integral.copy()
+    def save_extra(self) -> list[float]:
+        return list(self._integral)
 
-    def restore_extra(self, extra: np.ndarray) -> None:
-        self._integral[:] = extra
+    def restore_extra(self, extra: list[float]) -> None:
+        self._integral = list(extra)

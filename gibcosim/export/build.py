@@ -1,0 +1,283 @@
+"""Build ``models/<name>.py`` into ``fmus/<name>.fmu``, skipping up-to-date FMUs.
+
+An FMU is up to date when the content hash of its inputs -- the model file, the
+exporter's sources (Python and C) and the CasADi and fmpy versions -- equals the hash
+recorded in ``fmus/.build/<name>.sha256`` at its last build. Builds of the same model by
+concurrent processes (e.g. two test runs) are serialised by a lock file next to it.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import hashlib
+import importlib.util
+import time
+import zipfile
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+
+import casadi as ca
+
+from gibcosim.errors import InvalidInputError, ModelDefinitionError
+from gibcosim.export.fmu import C_DIR, export_fmu
+from gibcosim.export.model import Model
+
+REPO_ROOT = Path(__file__).resolve().parents[2]
+DEFAULT_MODELS_DIR = REPO_ROOT / "models"
+DEFAULT_FMUS_DIR = REPO_ROOT / "fmus"
+_EXPORT_DIR = Path(__file__).resolve().parent
+#: Exporter sources whose change makes every FMU stale.
+_EXPORTER_FILES = ("model.py", "fmu.py", "units.py")
+
+
+@dataclass(frozen=True)
+class BuildResult:
+    """Outcome of building one model.
+
+    Attributes
+    ----------
+    name : str
+        Model name (file stem).
+    path : pathlib.Path
+        The FMU.
+    built : bool
+        True if it was (re)built, False if it was up to date.
+    seconds : float
+        Wall time of the build (0 when skipped).
+    digest : str
+        Content hash of the build inputs.
+    """
+
+    name: str
+    path: Path
+    built: bool
+    seconds: float
+    digest: str
+
+
+def source_digest(model_file: Path) -> str:
+    """Content hash of everything an FMU is built from.
+
+    Parameters
+    ----------
+    model_file : pathlib.Path
+        ``models/<name>.py``.
+
+    Returns
+    -------
+    str
+        Hex SHA-256 of the model file, the exporter sources and the tool versions.
+    """
+    import fmpy
+
+    h = hashlib.sha256()
+    for path in [model_file, *(_EXPORT_DIR / f for f in _EXPORTER_FILES),
+                 *sorted(C_DIR.glob("*.[ch]"))]:
+        h.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
+    h.update(f"casadi {ca.__version__} fmpy {fmpy.__version__}".encode())
+    return h.hexdigest()
+
+
+def load_model(model_file: Path) -> Model:
+    """Import ``model_file`` and return its ``build_model()``.
+
+    Parameters
+    ----------
+    model_file : pathlib.Path
+        A model definition file exposing ``build_model() -> Model``.
+
+    Returns
+    -------
+    Model
+        The model; its name must equal the file's stem.
+
+    Raises
+    ------
+    ModelDefinitionError
+        If the file does not define ``build_model``, it does not return a
+        :class:`Model`, or the model's name differs from the file name.
+    """
+    name = model_file.stem
+    spec = importlib.util.spec_from_file_location(f"gibcosim_models_{name}", model_file)
+    if spec is None or spec.loader is None:
+        raise ModelDefinitionError(f"{model_file}: can not be imported as a Python module")
+    module = importlib.util.module_from_spec(spec)
+    try:
+        spec.loader.exec_module(module)
+    except ModelDefinitionError:
+        raise
+    except Exception as exc:
+        raise ModelDefinitionError(f"{model_file}: import failed: "
+                                   f"{type(exc).__name__}: {exc}") from exc
+    build = getattr(module, "build_model", None)
+    if not callable(build):
+        raise ModelDefinitionError(f"{model_file}: defines no function build_model()")
+    model = build()
+    if not isinstance(model, Model):
+        raise ModelDefinitionError(f"{model_file}: build_model() returned "
+                                   f"{type(model).__name__}, expected gibcosim Model")
+    if model.name != name:
+        raise ModelDefinitionError(f"{model_file}: build_model() returned model "
+                                   f"'{model.name}'; the model name must match the file name")
+    return model
+
+
+def available_models(models_dir: Path = DEFAULT_MODELS_DIR) -> list[str]:
+    """Names of the model files in ``models_dir`` (``*.py`` not starting with ``_``)."""
+    return sorted(p.stem for p in Path(models_dir).glob("*.py") if not p.name.startswith("_"))
+
+
+@contextmanager
+def _lock(path: Path) -> Iterator[None]:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "a") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+def build_models(names: Sequence[str] | None = None,
+                 models_dir: Path = DEFAULT_MODELS_DIR,
+                 fmus_dir: Path = DEFAULT_FMUS_DIR,
+                 force: bool = False) -> list[BuildResult]:
+    """Build ``models_dir/<name>.py`` into ``fmus_dir/<name>.fmu`` when stale.
+
+    Parameters
+    ----------
+    names : sequence of str, optional
+        Models to build; default: every model in ``models_dir``.
+    models_dir : pathlib.Path
+        Directory of the model files.
+    fmus_dir : pathlib.Path
+        Output directory; hashes go to ``fmus_dir/.build/``.
+    force : bool
+        Rebuild even if up to date.
+
+    Returns
+    -------
+    list of BuildResult
+        One per model, in the order of ``names``.
+
+    Raises
+    ------
+    InvalidInputError
+        If a named model has no file.
+    ModelDefinitionError
+        If a model definition is invalid.
+    BuildError
+        If compiling fails or no compiler is found.
+    """
+    models_dir, fmus_dir = Path(models_dir), Path(fmus_dir)
+    available = available_models(models_dir)
+    names = list(available if names is None else names)
+    for name in names:
+        if name not in available:
+            raise InvalidInputError(f"no model '{name}' in {models_dir} "
+                                    f"(available: {', '.join(available) or 'none'})")
+    results = []
+    for name in names:
+        model_file = models_dir / f"{name}.py"
+        fmu = fmus_dir / f"{name}.fmu"
+        stamp = fmus_dir / ".build" / f"{name}.sha256"
+        with _lock(fmus_dir / ".build" / f"{name}.lock"):
+            digest = source_digest(model_file)
+            if not force and fmu.is_file() and stamp.is_file() \
+                    and stamp.read_text().strip() == digest:
+                results.append(BuildResult(name, fmu, False, 0.0, digest))
+                continue
+            t0 = time.perf_counter()
+            export_fmu(load_model(model_file), fmu)
+            stamp.write_text(digest + "\n")
+            results.append(BuildResult(name, fmu, True, time.perf_counter() - t0, digest))
+    return results
+
+
+def ensure_fmu(fmu_path: Path | str) -> bool:
+    """Build ``<dir>/fmus/<name>.fmu`` from ``<dir>/models/<name>.py`` if missing or stale.
+
+    FMUs elsewhere, or without a model file, are left alone.
+
+    Parameters
+    ----------
+    fmu_path : pathlib.Path or str
+        Path of the FMU the master is about to load.
+
+    Returns
+    -------
+    bool
+        True if the FMU was built now.
+    """
+    path = Path(fmu_path).resolve()
+    if path.parent.name != "fmus" or path.suffix != ".fmu":
+        return False
+    models_dir = path.parent.parent / "models"
+    if not (models_dir / f"{path.stem}.py").is_file():
+        return False
+    return build_models([path.stem], models_dir=models_dir, fmus_dir=path.parent)[0].built
+
+
+def fmu_info(path: Path | str) -> str:
+    """Describe an FMU as text: header facts, then a table of its variables.
+
+    Parameters
+    ----------
+    path : pathlib.Path or str
+        The ``.fmu`` file (or an extracted FMU directory).
+
+    Returns
+    -------
+    str
+        FMI version, kind (CS/ME), GUID, generation tool, platforms in ``binaries/``,
+        then per variable: name, causality, variability, unit, start, description.
+
+    Raises
+    ------
+    InvalidInputError
+        If the file is missing or not a readable FMU.
+    """
+    import fmpy
+
+    path = Path(path)
+    if not path.exists():
+        raise InvalidInputError(f"{path}: no such FMU file")
+    try:
+        md = fmpy.read_model_description(str(path))
+        if path.is_dir():
+            members = [p.relative_to(path).as_posix() for p in path.rglob("*")]
+        else:
+            with zipfile.ZipFile(path) as zf:
+                members = zf.namelist()
+    except Exception as exc:  # fmpy raises many types for broken files
+        raise InvalidInputError(f"{path}: not a valid FMU ({type(exc).__name__}: {exc})") \
+            from exc
+    kinds = [k for k, present in (("CS", md.coSimulation), ("ME", md.modelExchange))
+             if present]
+    platforms = sorted({m.split("/")[1] for m in members
+                        if m.startswith("binaries/") and m.count("/") >= 2 and m.split("/")[1]})
+    lines = [
+        f"FMU:          {path}",
+        f"FMI version:  {md.fmiVersion}",
+        f"model:        {md.modelName}",
+        f"kind:         {', '.join(kinds) or '?'}",
+        f"GUID:         {md.guid}",
+        f"generated by: {md.generationTool or '?'}",
+        f"platforms:    {', '.join(platforms) or 'none'}",
+        f"description:  {md.description or ''}",
+        "",
+    ]
+    header = ("name", "causality", "variability", "unit", "start", "description")
+    rows = []
+    for v in md.modelVariables:
+        unit = v.unit or (v.declaredType.unit if v.declaredType is not None
+                          and getattr(v.declaredType, "unit", None) else "")
+        rows.append((v.name, v.causality or "", v.variability or "", unit or "",
+                     "" if v.start is None else str(v.start), v.description or ""))
+    widths = [max(len(r[i]) for r in [header, *rows]) for i in range(5)]
+    for r in [header, *rows]:
+        lines.append("  ".join(r[i].ljust(widths[i]) for i in range(5)) + "  " + r[5])
+    return "\n".join(line.rstrip() for line in lines) + "\n"
+

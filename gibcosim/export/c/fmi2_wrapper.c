@@ -1,0 +1,911 @@
+/*
+ * fmi2_wrapper.c -- FMI 2.0 Co-Simulation around CasADi-generated model functions.
+ *
+ * Written by hand once, shared by every gibcosim model. What is model-specific lives in
+ * two generated files: model_config.h (sizes, value references, defaults, GUID) and
+ * model_cg.c/.h (CasADi code of the start values, the RK4 substep, the outputs and the
+ * discrete update).
+ *
+ * Design points
+ *  - All mutable data is in the instance (gc_state inside gc_instance): several
+ *    instances in one process are independent. The generated CasADi code is pure.
+ *  - gc_state is the complete FMU state (time, states, inputs, parameters, RNG, grid
+ *    counter, phase): Get/SetFMUstate copy it, serialization writes it with a header.
+ *  - A step works on a copy of the state and commits only if every state is finite,
+ *    so a failed step leaves the last good state in place.
+ *  - Every error returns fmi2Error with a reason sent to the logger; nothing aborts.
+ *    Argument errors (bad value reference, wrong call order, null pointers) reject the
+ *    call and leave the instance unchanged; a failed step puts it into the error phase
+ *    (leave it with SetFMUstate, Reset, Terminate or FreeInstance).
+ */
+#include <math.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi2Functions.h"
+#include "model_config.h"
+#include "model_cg.h"
+
+#define ALLOC1(n) ((n) > 0 ? (n) : 1)
+#define GC_NVR (GC_NP + GC_NU + GC_NY)
+#define GC_STATE_MAGIC 0x6769626373746174ULL /* "gibcstat" */
+#define GC_SER_MAGIC "GIBCOSM1"
+/* A grid point within this fraction of noise_step of the step end counts as reached,
+ * so that t_end = 0.30000000000000004 and 0.29999999999999993 both reach k = 6. */
+#define GC_GRID_EPS 1e-7
+/* Tolerance (relative to max(1, |t|)) between currentCommunicationPoint and FMU time. */
+#define GC_TIME_EPS 1e-8
+/* Upper bound on RK4 substeps or grid updates in one doStep: a hang is an error too. */
+#define GC_MAX_ITERATIONS 1e9
+
+typedef enum {
+    PHASE_INSTANTIATED = 1,
+    PHASE_INITIALIZATION = 2,
+    PHASE_STEP_COMPLETE = 3,
+    PHASE_TERMINATED = 4,
+    PHASE_ERROR = 5
+} gc_phase;
+
+/* Ordered doubles first, then 64-bit integers, then 32-bit: no padding holes. */
+typedef struct {
+    double time;
+    double t_start;
+    double t_stop;
+    double x[ALLOC1(GC_NX)];
+    double d[ALLOC1(GC_ND)];
+    double u[ALLOC1(GC_NU)];
+    double p[ALLOC1(GC_NP)];
+    double spare;           /* second Box-Muller value */
+    uint64_t rng[4];        /* xoshiro256** state */
+    int64_t k_grid;         /* index of the last grid point applied */
+    int32_t has_spare;
+    int32_t stop_defined;
+    int32_t phase;
+    int32_t reserved;
+} gc_state;
+
+typedef struct {
+    uint64_t magic;
+    gc_state s;
+} gc_saved_state;
+
+typedef struct {
+    char magic[8];
+    char guid[64];
+    uint64_t state_size;
+    uint64_t checksum;
+} gc_ser_header;
+
+typedef struct {
+    gc_state s;
+    fmi2CallbackFunctions cb;
+    char *name;
+    int logging_on;
+    const casadi_real *arg[ALLOC1(GC_SZ_ARG)];
+    casadi_real *res[ALLOC1(GC_SZ_RES)];
+    casadi_int iw[ALLOC1(GC_SZ_IW)];
+    casadi_real w[ALLOC1(GC_SZ_W)];
+} gc_instance;
+
+/* ------------------------------------------------------------------ logging, memory */
+
+static void gc_log(gc_instance *c, fmi2Status status, const char *category,
+                   const char *fmt, ...) {
+    char msg[1024], esc[2100];
+    size_t i, j = 0;
+    va_list ap;
+    if (c == NULL || c->cb.logger == NULL) return;
+    if (status == fmi2OK && !c->logging_on) return;
+    va_start(ap, fmt);
+    vsnprintf(msg, sizeof msg, fmt, ap);
+    va_end(ap);
+    /* The logger's message is itself a format string: escape '%'. */
+    for (i = 0; msg[i] != '\0' && j + 2 < sizeof esc; i++) {
+        if (msg[i] == '%') esc[j++] = '%';
+        esc[j++] = msg[i];
+    }
+    esc[j] = '\0';
+    c->cb.logger(c->cb.componentEnvironment, c->name ? c->name : "?", status, category, esc);
+}
+
+#define LOG_ERROR(c, ...) gc_log((c), fmi2Error, "logStatusError", __VA_ARGS__)
+
+static void *gc_calloc(const fmi2CallbackFunctions *cb, size_t n, size_t size) {
+    if (cb != NULL && cb->allocateMemory != NULL) return cb->allocateMemory(n, size);
+    return calloc(n, size);
+}
+
+static void gc_free(const fmi2CallbackFunctions *cb, void *ptr) {
+    if (ptr == NULL) return;
+    if (cb != NULL && cb->freeMemory != NULL) cb->freeMemory(ptr);
+    else free(ptr);
+}
+
+static const char *gc_phase_name(int32_t phase) {
+    switch (phase) {
+    case PHASE_INSTANTIATED: return "instantiated";
+    case PHASE_INITIALIZATION: return "initialization mode";
+    case PHASE_STEP_COMPLETE: return "step mode";
+    case PHASE_TERMINATED: return "terminated";
+    case PHASE_ERROR: return "error (after a failed call)";
+    default: return "invalid";
+    }
+}
+
+/* Checks the instance pointer and that the current phase is one of the allowed ones
+ * (bit mask of 1 << phase). Returns 0 if the call may proceed. */
+static int gc_check(gc_instance *c, const char *fn, unsigned allowed) {
+    if (c == NULL) return 1;
+    if (!(allowed & (1u << c->s.phase))) {
+        LOG_ERROR(c, "%s: not allowed in phase '%s'", fn, gc_phase_name(c->s.phase));
+        return 1;
+    }
+    return 0;
+}
+
+#define P_INST (1u << PHASE_INSTANTIATED)
+#define P_INIT (1u << PHASE_INITIALIZATION)
+#define P_STEP (1u << PHASE_STEP_COMPLETE)
+#define P_TERM (1u << PHASE_TERMINATED)
+#define P_ERR (1u << PHASE_ERROR)
+#define P_ANY (P_INST | P_INIT | P_STEP | P_TERM | P_ERR)
+
+/* ------------------------------------------------------------------ random numbers */
+
+/* splitmix64: expands the 64-bit seed into the xoshiro state (never all zero). */
+static uint64_t gc_splitmix64(uint64_t *x) {
+    uint64_t z = (*x += 0x9e3779b97f4a7c15ULL);
+    z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
+    z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
+    return z ^ (z >> 31);
+}
+
+static void gc_seed(gc_state *s, uint64_t seed) {
+    uint64_t x = seed;
+    int i;
+    for (i = 0; i < 4; i++) s->rng[i] = gc_splitmix64(&x);
+    s->has_spare = 0;
+    s->spare = 0.0;
+}
+
+#if GC_ND > 0 /* only models with discrete states draw random numbers */
+static uint64_t gc_rotl(uint64_t x, int k) { return (x << k) | (x >> (64 - k)); }
+
+/* xoshiro256** (Blackman & Vigna, 2018). */
+static uint64_t gc_next(uint64_t s[4]) {
+    uint64_t result = gc_rotl(s[1] * 5, 7) * 9, t = s[1] << 17;
+    s[2] ^= s[0];
+    s[3] ^= s[1];
+    s[1] ^= s[2];
+    s[0] ^= s[3];
+    s[2] ^= t;
+    s[3] = gc_rotl(s[3], 45);
+    return result;
+}
+
+/* Standard normal sample by Box-Muller; u1 in (0, 1] so log(u1) is finite. */
+static double gc_normal(gc_state *s) {
+    double u1, u2, r;
+    if (s->has_spare) {
+        s->has_spare = 0;
+        return s->spare;
+    }
+    u1 = ((double)(gc_next(s->rng) >> 11) + 1.0) * 0x1.0p-53;
+    u2 = (double)(gc_next(s->rng) >> 11) * 0x1.0p-53;
+    r = sqrt(-2.0 * log(u1));
+    s->spare = r * sin(6.283185307179586 * u2);
+    s->has_spare = 1;
+    return r * cos(6.283185307179586 * u2);
+}
+#endif
+
+/* ------------------------------------------------------------------ model evaluation */
+
+/* Start values of x and d from the parameters. */
+static int gc_eval_init(gc_instance *c, const gc_state *s, double *x0, double *d0) {
+    c->arg[0] = s->p;
+    c->res[0] = x0;
+    c->res[1] = d0;
+    return GC_F_INIT(c->arg, c->res, c->iw, c->w, 0);
+}
+
+static int gc_eval_out(gc_instance *c, const double *x, const double *d, const double *u,
+                       const double *p, double *y) {
+    c->arg[0] = x;
+    c->arg[1] = d;
+    c->arg[2] = u;
+    c->arg[3] = p;
+    c->res[0] = y;
+    return GC_F_OUT(c->arg, c->res, c->iw, c->w, 0);
+}
+
+/* Integrates the continuous states of s over [s->time, t1] with equal RK4 substeps of
+ * at most max_step (the discrete states are held). */
+static int gc_integrate(gc_instance *c, gc_state *s, double t1) {
+#if GC_NX > 0
+    double h = t1 - s->time, dt, xn[GC_NX], nd;
+    double max_step = s->p[GC_IDX_MAX_STEP];
+    long n, i;
+    if (h > 0.0) {
+        nd = ceil(h / max_step - 1e-9);
+        if (!(nd <= GC_MAX_ITERATIONS)) { /* also catches NaN; a cast would be undefined */
+            LOG_ERROR(c, "fmi2DoStep: %.3g RK4 substeps of max_step=%g needed for %g s "
+                      "(limit %g)", nd, max_step, h, GC_MAX_ITERATIONS);
+            return 1;
+        }
+        n = nd < 1.0 ? 1 : (long)nd;
+        dt = h / (double)n;
+        for (i = 0; i < n; i++) {
+            c->arg[0] = s->x;
+            c->arg[1] = s->d;
+            c->arg[2] = s->u;
+            c->arg[3] = s->p;
+            c->arg[4] = &dt;
+            c->res[0] = xn;
+            if (GC_F_RK4(c->arg, c->res, c->iw, c->w, 0)) {
+                LOG_ERROR(c, "fmi2DoStep: RK4 evaluation failed at t=%.17g", s->time);
+                return 1;
+            }
+            memcpy(s->x, xn, sizeof xn);
+        }
+    }
+#else
+    (void)c;
+#endif
+    s->time = t1;
+    return 0;
+}
+
+#if GC_ND > 0
+/* Applies the discrete update of grid point k (at t_k = k * noise_step). */
+static int gc_discrete_update(gc_instance *c, gc_state *s, int64_t k) {
+    double dn[GC_ND], xi[ALLOC1(GC_NXI)], delta;
+    double step = s->p[GC_IDX_NOISE_STEP];
+    double t_prev = (double)(k - 1) * step;
+    int i;
+    /* δ of the first interval is shorter when the start time is not on the grid. */
+    if (t_prev < s->t_start) t_prev = s->t_start;
+    delta = (double)k * step - t_prev;
+    for (i = 0; i < GC_NXI; i++) xi[i] = gc_normal(s);
+    c->arg[0] = s->x;
+    c->arg[1] = s->d;
+    c->arg[2] = s->u;
+    c->arg[3] = s->p;
+    c->arg[4] = xi;
+    c->arg[5] = &delta;
+    c->res[0] = dn;
+    if (GC_F_UPDATE(c->arg, c->res, c->iw, c->w, 0)) {
+        LOG_ERROR(c, "fmi2DoStep: discrete update failed at grid point %lld",
+                  (long long)k);
+        return 1;
+    }
+    memcpy(s->d, dn, sizeof dn);
+    s->k_grid = k;
+    return 0;
+}
+
+/* Index of the last grid point at or before t (with GC_GRID_EPS slack). */
+static int64_t gc_grid_index(double t, double step) {
+    return (int64_t)floor(t / step + GC_GRID_EPS);
+}
+#endif
+
+static int gc_all_finite(const double *v, int n) {
+    int i;
+    for (i = 0; i < n; i++)
+        if (!isfinite(v[i])) return 0;
+    return 1;
+}
+
+/* Validates the value of parameter index i (built-in parameters have constraints). */
+static int gc_check_param(gc_instance *c, int i, double v) {
+    if (!isfinite(v)) {
+        LOG_ERROR(c, "parameter '%s' must be finite, got %g", GC_NAMES[i], v);
+        return 1;
+    }
+    if (i == GC_IDX_MAX_STEP && !(v > 0.0)) {
+        LOG_ERROR(c, "parameter 'max_step' must be > 0, got %g", v);
+        return 1;
+    }
+    if (i == GC_IDX_NOISE_STEP && !(v > 0.0)) {
+        LOG_ERROR(c, "parameter 'noise_step' must be > 0, got %g", v);
+        return 1;
+    }
+    if (i == GC_IDX_SEED && !(v >= 0.0 && v < 9007199254740992.0 && v == floor(v))) {
+        LOG_ERROR(c, "parameter 'seed' must be an integer in [0, 2^53), got %.17g", v);
+        return 1;
+    }
+    return 0;
+}
+
+static void gc_defaults(gc_state *s) {
+    int i;
+    memset(s, 0, sizeof *s);
+    for (i = 0; i < GC_NP; i++) s->p[i] = GC_P_DEFAULT[i];
+    for (i = 0; i < GC_NU; i++) s->u[i] = GC_U_START[i];
+    s->phase = PHASE_INSTANTIATED;
+}
+
+/* ------------------------------------------------------------------ inquiry, logging */
+
+const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+
+const char *fmi2GetVersion(void) { return fmi2Version; }
+
+fmi2Status fmi2SetDebugLogging(fmi2Component comp, fmi2Boolean loggingOn,
+                               size_t nCategories, const fmi2String categories[]) {
+    gc_instance *c = (gc_instance *)comp;
+    size_t i;
+    if (gc_check(c, "fmi2SetDebugLogging", P_ANY)) return fmi2Error;
+    if (nCategories > 0 && categories == NULL) {
+        LOG_ERROR(c, "fmi2SetDebugLogging: categories is NULL");
+        return fmi2Error;
+    }
+    for (i = 0; i < nCategories; i++) {
+        if (categories[i] == NULL || (strcmp(categories[i], "logStatusError") != 0 &&
+                                      strcmp(categories[i], "logStatusWarning") != 0 &&
+                                      strcmp(categories[i], "logInfo") != 0)) {
+            LOG_ERROR(c, "fmi2SetDebugLogging: unknown log category '%s'",
+                      categories[i] ? categories[i] : "(null)");
+            return fmi2Error;
+        }
+    }
+    c->logging_on = loggingOn ? 1 : 0;
+    return fmi2OK;
+}
+
+/* ------------------------------------------------------------------ life cycle */
+
+fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
+                              fmi2String fmuResourceLocation,
+                              const fmi2CallbackFunctions *functions, fmi2Boolean visible,
+                              fmi2Boolean loggingOn) {
+    gc_instance tmp, *c;
+    size_t len;
+    (void)fmuResourceLocation;
+    (void)visible;
+    /* A stack instance lets us log before anything is allocated. */
+    memset(&tmp, 0, sizeof tmp);
+    if (functions == NULL) return NULL;
+    tmp.cb = *functions;
+    tmp.name = (char *)(instanceName ? instanceName : "?");
+    if (instanceName == NULL || instanceName[0] == '\0') {
+        LOG_ERROR(&tmp, "fmi2Instantiate: instanceName is empty");
+        return NULL;
+    }
+    if (fmuType != fmi2CoSimulation) {
+        LOG_ERROR(&tmp, "fmi2Instantiate: %s supports only fmi2CoSimulation",
+                  GC_MODEL_IDENTIFIER);
+        return NULL;
+    }
+    if (fmuGUID == NULL || strcmp(fmuGUID, GC_GUID) != 0) {
+        LOG_ERROR(&tmp, "fmi2Instantiate: GUID '%s' does not match this binary's '%s'",
+                  fmuGUID ? fmuGUID : "(null)", GC_GUID);
+        return NULL;
+    }
+    c = (gc_instance *)gc_calloc(functions, 1, sizeof *c);
+    if (c == NULL) {
+        LOG_ERROR(&tmp, "fmi2Instantiate: out of memory");
+        return NULL;
+    }
+    len = strlen(instanceName);
+    c->cb = *functions;
+    c->name = (char *)gc_calloc(functions, len + 1, 1);
+    if (c->name == NULL) {
+        LOG_ERROR(&tmp, "fmi2Instantiate: out of memory");
+        gc_free(functions, c);
+        return NULL;
+    }
+    memcpy(c->name, instanceName, len + 1);
+    c->logging_on = loggingOn ? 1 : 0;
+    gc_defaults(&c->s);
+    return (fmi2Component)c;
+}
+
+void fmi2FreeInstance(fmi2Component comp) {
+    gc_instance *c = (gc_instance *)comp;
+    fmi2CallbackFunctions cb;
+    if (c == NULL) return;
+    cb = c->cb;
+    gc_free(&cb, c->name);
+    gc_free(&cb, c);
+}
+
+fmi2Status fmi2SetupExperiment(fmi2Component comp, fmi2Boolean toleranceDefined,
+                               fmi2Real tolerance, fmi2Real startTime,
+                               fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
+    gc_instance *c = (gc_instance *)comp;
+    (void)toleranceDefined;
+    (void)tolerance; /* fixed-step RK4: the accuracy is set by max_step */
+    if (gc_check(c, "fmi2SetupExperiment", P_INST)) return fmi2Error;
+    if (!isfinite(startTime) || (stopTimeDefined && !(stopTime >= startTime))) {
+        LOG_ERROR(c, "fmi2SetupExperiment: need finite startTime <= stopTime, got %g, %g",
+                  startTime, stopTime);
+        return fmi2Error;
+    }
+    c->s.t_start = startTime;
+    c->s.time = startTime;
+    c->s.stop_defined = stopTimeDefined ? 1 : 0;
+    c->s.t_stop = stopTimeDefined ? stopTime : 0.0;
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterInitializationMode(fmi2Component comp) {
+    gc_instance *c = (gc_instance *)comp;
+    if (gc_check(c, "fmi2EnterInitializationMode", P_INST)) return fmi2Error;
+    c->s.phase = PHASE_INITIALIZATION;
+    return fmi2OK;
+}
+
+fmi2Status fmi2ExitInitializationMode(fmi2Component comp) {
+    gc_instance *c = (gc_instance *)comp;
+    gc_state s;
+    int i;
+    if (gc_check(c, "fmi2ExitInitializationMode", P_INIT)) return fmi2Error;
+    s = c->s;
+    for (i = 0; i < GC_NP; i++)
+        if (gc_check_param(c, i, s.p[i])) return fmi2Error;
+    if (gc_eval_init(c, &s, s.x, s.d) || !gc_all_finite(s.x, GC_NX) ||
+        !gc_all_finite(s.d, GC_ND)) {
+        LOG_ERROR(c, "fmi2ExitInitializationMode: start values are not finite");
+        return fmi2Error;
+    }
+#if GC_ND > 0
+    s.k_grid = gc_grid_index(s.t_start, s.p[GC_IDX_NOISE_STEP]);
+#endif
+#if GC_IDX_SEED >= 0
+    gc_seed(&s, (uint64_t)s.p[GC_IDX_SEED]);
+#else
+    gc_seed(&s, 0);
+#endif
+    s.time = s.t_start;
+    s.phase = PHASE_STEP_COMPLETE;
+    c->s = s;
+    return fmi2OK;
+}
+
+fmi2Status fmi2Terminate(fmi2Component comp) {
+    gc_instance *c = (gc_instance *)comp;
+    if (gc_check(c, "fmi2Terminate", P_INIT | P_STEP | P_ERR)) return fmi2Error;
+    c->s.phase = PHASE_TERMINATED;
+    return fmi2OK;
+}
+
+fmi2Status fmi2Reset(fmi2Component comp) {
+    gc_instance *c = (gc_instance *)comp;
+    if (gc_check(c, "fmi2Reset", P_ANY)) return fmi2Error;
+    gc_defaults(&c->s);
+    return fmi2OK;
+}
+
+/* ------------------------------------------------------------------ get / set */
+
+static int gc_check_array(gc_instance *c, const char *fn, const fmi2ValueReference vr[],
+                          size_t nvr, const void *value) {
+    if (nvr > 0 && (vr == NULL || value == NULL)) {
+        LOG_ERROR(c, "%s: vr or value array is NULL", fn);
+        return 1;
+    }
+    return 0;
+}
+
+fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
+                       fmi2Real value[]) {
+    gc_instance *c = (gc_instance *)comp;
+    double y[ALLOC1(GC_NY)], x0[ALLOC1(GC_NX)], d0[ALLOC1(GC_ND)];
+    const double *x = c ? c->s.x : NULL, *d = c ? c->s.d : NULL;
+    int have_y = 0;
+    size_t i;
+    if (gc_check(c, "fmi2GetReal", P_INIT | P_STEP | P_TERM | P_ERR)) return fmi2Error;
+    if (gc_check_array(c, "fmi2GetReal", vr, nvr, value)) return fmi2Error;
+    for (i = 0; i < nvr; i++) {
+        if (vr[i] >= GC_NVR) {
+            LOG_ERROR(c, "fmi2GetReal: no Real variable with value reference %u",
+                      (unsigned)vr[i]);
+            return fmi2Error;
+        }
+    }
+    for (i = 0; i < nvr; i++) {
+        fmi2ValueReference r = vr[i];
+        if (r < GC_NP) {
+            value[i] = c->s.p[r];
+        } else if (r < GC_NP + GC_NU) {
+            value[i] = c->s.u[r - GC_NP];
+        } else {
+            if (!have_y) {
+                /* In initialization mode the states follow the (settable) start
+                 * parameters; afterwards they are the integrated ones. */
+                if (c->s.phase == PHASE_INITIALIZATION) {
+                    if (gc_eval_init(c, &c->s, x0, d0)) return fmi2Error;
+                    x = x0;
+                    d = d0;
+                }
+                if (gc_eval_out(c, x, d, c->s.u, c->s.p, y)) {
+                    LOG_ERROR(c, "fmi2GetReal: output evaluation failed");
+                    return fmi2Error;
+                }
+                have_y = 1;
+            }
+            value[i] = y[r - GC_NP - GC_NU];
+        }
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
+                       const fmi2Real value[]) {
+    gc_instance *c = (gc_instance *)comp;
+    size_t i;
+    if (gc_check(c, "fmi2SetReal", P_INST | P_INIT | P_STEP)) return fmi2Error;
+    if (gc_check_array(c, "fmi2SetReal", vr, nvr, value)) return fmi2Error;
+    /* Check everything first so a rejected call changes nothing. */
+    for (i = 0; i < nvr; i++) {
+        fmi2ValueReference r = vr[i];
+        if (r >= GC_NVR) {
+            LOG_ERROR(c, "fmi2SetReal: no Real variable with value reference %u",
+                      (unsigned)r);
+            return fmi2Error;
+        }
+        if (r >= GC_NP + GC_NU) {
+            LOG_ERROR(c, "fmi2SetReal: '%s' (vr %u) is an output and can not be set",
+                      GC_NAMES[r], (unsigned)r);
+            return fmi2Error;
+        }
+        if (r < GC_NP) {
+            if (c->s.phase == PHASE_STEP_COMPLETE) {
+                LOG_ERROR(c, "fmi2SetReal: parameter '%s' is fixed and can not be set "
+                          "after initialization", GC_NAMES[r]);
+                return fmi2Error;
+            }
+            if (gc_check_param(c, (int)r, value[i])) return fmi2Error;
+        } else if (!isfinite(value[i])) {
+            LOG_ERROR(c, "fmi2SetReal: input '%s' must be finite, got %g", GC_NAMES[r],
+                      value[i]);
+            return fmi2Error;
+        }
+    }
+    for (i = 0; i < nvr; i++) {
+        if (vr[i] < GC_NP) c->s.p[vr[i]] = value[i];
+        else c->s.u[vr[i] - GC_NP] = value[i];
+    }
+    return fmi2OK;
+}
+
+/* This model has only Real variables: any other type is an unknown value reference. */
+#define GC_NO_VARIABLES(fn, type, qual)                                                 \
+    fmi2Status fn(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,      \
+                  qual type value[]) {                                                \
+        gc_instance *c = (gc_instance *)comp;                                         \
+        (void)value;                                                                  \
+        if (gc_check(c, #fn, P_ANY)) return fmi2Error;                                \
+        if (nvr == 0) return fmi2OK;                                                  \
+        if (vr == NULL) {                                                             \
+            LOG_ERROR(c, "%s: vr array is NULL", #fn);                                \
+            return fmi2Error;                                                         \
+        }                                                                             \
+        LOG_ERROR(c, "%s: no " #type " variable with value reference %u", #fn,        \
+                  (unsigned)vr[0]);                                                   \
+        return fmi2Error;                                                             \
+    }
+
+GC_NO_VARIABLES(fmi2GetInteger, fmi2Integer, )
+GC_NO_VARIABLES(fmi2SetInteger, fmi2Integer, const)
+GC_NO_VARIABLES(fmi2GetBoolean, fmi2Boolean, )
+GC_NO_VARIABLES(fmi2SetBoolean, fmi2Boolean, const)
+GC_NO_VARIABLES(fmi2GetString, fmi2String, )
+GC_NO_VARIABLES(fmi2SetString, fmi2String, const)
+
+/* ------------------------------------------------------------------ FMU state */
+
+fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
+    gc_instance *c = (gc_instance *)comp;
+    gc_saved_state *saved;
+    if (gc_check(c, "fmi2GetFMUstate", P_ANY)) return fmi2Error;
+    if (FMUstate == NULL) {
+        LOG_ERROR(c, "fmi2GetFMUstate: FMUstate pointer is NULL");
+        return fmi2Error;
+    }
+    saved = (gc_saved_state *)*FMUstate;
+    if (saved != NULL && saved->magic != GC_STATE_MAGIC) {
+        LOG_ERROR(c, "fmi2GetFMUstate: *FMUstate is not a state of this FMU");
+        return fmi2Error;
+    }
+    if (saved == NULL) {
+        saved = (gc_saved_state *)gc_calloc(&c->cb, 1, sizeof *saved);
+        if (saved == NULL) {
+            LOG_ERROR(c, "fmi2GetFMUstate: out of memory");
+            return fmi2Error;
+        }
+        saved->magic = GC_STATE_MAGIC;
+    }
+    saved->s = c->s;
+    *FMUstate = (fmi2FMUstate)saved;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate FMUstate) {
+    gc_instance *c = (gc_instance *)comp;
+    gc_saved_state *saved = (gc_saved_state *)FMUstate;
+    if (gc_check(c, "fmi2SetFMUstate", P_ANY)) return fmi2Error;
+    if (saved == NULL || saved->magic != GC_STATE_MAGIC) {
+        LOG_ERROR(c, "fmi2SetFMUstate: FMUstate is NULL or not a state of this FMU");
+        return fmi2Error;
+    }
+    c->s = saved->s;
+    return fmi2OK;
+}
+
+fmi2Status fmi2FreeFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
+    gc_instance *c = (gc_instance *)comp;
+    gc_saved_state *saved;
+    if (gc_check(c, "fmi2FreeFMUstate", P_ANY)) return fmi2Error;
+    if (FMUstate == NULL) {
+        LOG_ERROR(c, "fmi2FreeFMUstate: FMUstate pointer is NULL");
+        return fmi2Error;
+    }
+    saved = (gc_saved_state *)*FMUstate;
+    if (saved == NULL) return fmi2OK;
+    if (saved->magic != GC_STATE_MAGIC) {
+        LOG_ERROR(c, "fmi2FreeFMUstate: *FMUstate is not a state of this FMU");
+        return fmi2Error;
+    }
+    saved->magic = 0; /* a double free is then detected instead of corrupting memory */
+    gc_free(&c->cb, saved);
+    *FMUstate = NULL;
+    return fmi2OK;
+}
+
+/* FNV-1a over the state bytes: detects truncated or corrupted serialized states. */
+static uint64_t gc_checksum(const unsigned char *p, size_t n) {
+    uint64_t h = 0xcbf29ce484222325ULL;
+    size_t i;
+    for (i = 0; i < n; i++) {
+        h ^= p[i];
+        h *= 0x100000001b3ULL;
+    }
+    return h;
+}
+
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component comp, fmi2FMUstate FMUstate,
+                                      size_t *size) {
+    gc_instance *c = (gc_instance *)comp;
+    gc_saved_state *saved = (gc_saved_state *)FMUstate;
+    if (gc_check(c, "fmi2SerializedFMUstateSize", P_ANY)) return fmi2Error;
+    if (saved == NULL || saved->magic != GC_STATE_MAGIC || size == NULL) {
+        LOG_ERROR(c, "fmi2SerializedFMUstateSize: bad FMUstate or NULL size pointer");
+        return fmi2Error;
+    }
+    *size = sizeof(gc_ser_header) + sizeof(gc_state);
+    return fmi2OK;
+}
+
+fmi2Status fmi2SerializeFMUstate(fmi2Component comp, fmi2FMUstate FMUstate,
+                                 fmi2Byte serializedState[], size_t size) {
+    gc_instance *c = (gc_instance *)comp;
+    gc_saved_state *saved = (gc_saved_state *)FMUstate;
+    gc_ser_header h;
+    if (gc_check(c, "fmi2SerializeFMUstate", P_ANY)) return fmi2Error;
+    if (saved == NULL || saved->magic != GC_STATE_MAGIC || serializedState == NULL) {
+        LOG_ERROR(c, "fmi2SerializeFMUstate: bad FMUstate or NULL buffer");
+        return fmi2Error;
+    }
+    if (size < sizeof h + sizeof(gc_state)) {
+        LOG_ERROR(c, "fmi2SerializeFMUstate: buffer of %lu bytes is too small (need %lu)",
+                  (unsigned long)size, (unsigned long)(sizeof h + sizeof(gc_state)));
+        return fmi2Error;
+    }
+    memset(&h, 0, sizeof h);
+    memcpy(h.magic, GC_SER_MAGIC, 8);
+    strncpy(h.guid, GC_GUID, sizeof h.guid - 1);
+    h.state_size = sizeof(gc_state);
+    h.checksum = gc_checksum((const unsigned char *)&saved->s, sizeof(gc_state));
+    memcpy(serializedState, &h, sizeof h);
+    memcpy(serializedState + sizeof h, &saved->s, sizeof(gc_state));
+    return fmi2OK;
+}
+
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte serializedState[],
+                                   size_t size, fmi2FMUstate *FMUstate) {
+    gc_instance *c = (gc_instance *)comp;
+    gc_ser_header h;
+    gc_state s;
+    gc_saved_state *saved;
+    if (gc_check(c, "fmi2DeSerializeFMUstate", P_ANY)) return fmi2Error;
+    if (serializedState == NULL || FMUstate == NULL) {
+        LOG_ERROR(c, "fmi2DeSerializeFMUstate: NULL buffer or FMUstate pointer");
+        return fmi2Error;
+    }
+    if (size != sizeof h + sizeof s) {
+        LOG_ERROR(c, "fmi2DeSerializeFMUstate: expected %lu bytes, got %lu",
+                  (unsigned long)(sizeof h + sizeof s), (unsigned long)size);
+        return fmi2Error;
+    }
+    memcpy(&h, serializedState, sizeof h);
+    memcpy(&s, serializedState + sizeof h, sizeof s);
+    if (memcmp(h.magic, GC_SER_MAGIC, 8) != 0 || h.state_size != sizeof s ||
+        strncmp(h.guid, GC_GUID, sizeof h.guid) != 0) {
+        LOG_ERROR(c, "fmi2DeSerializeFMUstate: not a serialized state of this FMU (%s)",
+                  GC_GUID);
+        return fmi2Error;
+    }
+    if (h.checksum != gc_checksum((const unsigned char *)&s, sizeof s) ||
+        s.phase < PHASE_INSTANTIATED || s.phase > PHASE_ERROR) {
+        LOG_ERROR(c, "fmi2DeSerializeFMUstate: serialized state is corrupted");
+        return fmi2Error;
+    }
+    saved = (gc_saved_state *)*FMUstate;
+    if (saved != NULL && saved->magic != GC_STATE_MAGIC) {
+        LOG_ERROR(c, "fmi2DeSerializeFMUstate: *FMUstate is not a state of this FMU");
+        return fmi2Error;
+    }
+    if (saved == NULL) {
+        saved = (gc_saved_state *)gc_calloc(&c->cb, 1, sizeof *saved);
+        if (saved == NULL) {
+            LOG_ERROR(c, "fmi2DeSerializeFMUstate: out of memory");
+            return fmi2Error;
+        }
+        saved->magic = GC_STATE_MAGIC;
+    }
+    saved->s = s;
+    *FMUstate = (fmi2FMUstate)saved;
+    return fmi2OK;
+}
+
+/* ------------------------------------------------------------------ derivatives */
+
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component comp,
+                                        const fmi2ValueReference vUnknown_ref[],
+                                        size_t nUnknown,
+                                        const fmi2ValueReference vKnown_ref[], size_t nKnown,
+                                        const fmi2Real dvKnown[], fmi2Real dvUnknown[]) {
+    gc_instance *c = (gc_instance *)comp;
+    (void)vUnknown_ref; (void)nUnknown; (void)vKnown_ref; (void)nKnown;
+    (void)dvKnown; (void)dvUnknown;
+    if (c == NULL) return fmi2Error;
+    LOG_ERROR(c, "fmi2GetDirectionalDerivative: not provided by this FMU "
+              "(providesDirectionalDerivative=false)");
+    return fmi2Error;
+}
+
+fmi2Status fmi2SetRealInputDerivatives(fmi2Component comp, const fmi2ValueReference vr[],
+                                       size_t nvr, const fmi2Integer order[],
+                                       const fmi2Real value[]) {
+    gc_instance *c = (gc_instance *)comp;
+    (void)vr; (void)nvr; (void)order; (void)value;
+    if (c == NULL) return fmi2Error;
+    LOG_ERROR(c, "fmi2SetRealInputDerivatives: not supported (canInterpolateInputs=false)");
+    return fmi2Error;
+}
+
+fmi2Status fmi2GetRealOutputDerivatives(fmi2Component comp, const fmi2ValueReference vr[],
+                                        size_t nvr, const fmi2Integer order[],
+                                        fmi2Real value[]) {
+    gc_instance *c = (gc_instance *)comp;
+    (void)vr; (void)nvr; (void)order; (void)value;
+    if (c == NULL) return fmi2Error;
+    LOG_ERROR(c, "fmi2GetRealOutputDerivatives: not supported (maxOutputDerivativeOrder=0)");
+    return fmi2Error;
+}
+
+/* ------------------------------------------------------------------ stepping */
+
+fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint,
+                      fmi2Real communicationStepSize,
+                      fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
+    gc_instance *c = (gc_instance *)comp;
+    gc_state s;
+    double t0 = currentCommunicationPoint, h = communicationStepSize, t_end;
+    (void)noSetFMUStatePriorToCurrentPoint;
+    if (gc_check(c, "fmi2DoStep", P_STEP)) return fmi2Error;
+    if (!isfinite(t0) || !isfinite(h) || h < 0.0) {
+        LOG_ERROR(c, "fmi2DoStep: need finite t and step size >= 0, got t=%g, h=%g", t0, h);
+        return fmi2Error;
+    }
+    if (fabs(t0 - c->s.time) > GC_TIME_EPS * (fabs(c->s.time) > 1.0 ? fabs(c->s.time) : 1.0)) {
+        LOG_ERROR(c, "fmi2DoStep: currentCommunicationPoint %.17g differs from the FMU time "
+                  "%.17g (a step missing or repeated?)", t0, c->s.time);
+        return fmi2Error;
+    }
+    t_end = t0 + h;
+    if (c->s.stop_defined && t_end > c->s.t_stop + GC_TIME_EPS * (fabs(c->s.t_stop) + 1.0)) {
+        LOG_ERROR(c, "fmi2DoStep: step to t=%.17g goes past the stop time %.17g", t_end,
+                  c->s.t_stop);
+        return fmi2Error;
+    }
+    s = c->s;
+    s.time = t0;
+#if GC_ND > 0
+    {
+        /* Integrate piecewise between grid points; apply the discrete update at each
+         * grid point reached, so the result does not depend on the macro step. */
+        double step = s.p[GC_IDX_NOISE_STEP];
+        double n_grid = t_end / step - (double)s.k_grid;
+        int64_t k_end;
+        if (!(fabs(t_end / step) < 9e15 && n_grid <= GC_MAX_ITERATIONS)) {
+            LOG_ERROR(c, "fmi2DoStep: step to t=%.17g needs %.3g grid updates of "
+                      "noise_step=%g (limit %g)", t_end, n_grid, step, GC_MAX_ITERATIONS);
+            return fmi2Error;
+        }
+        k_end = gc_grid_index(t_end, step);
+        while (s.k_grid < k_end) {
+            double tk = (double)(s.k_grid + 1) * step;
+            if (tk > s.time && gc_integrate(c, &s, tk)) goto failed;
+            if (gc_discrete_update(c, &s, s.k_grid + 1)) goto failed;
+        }
+    }
+#endif
+    if (t_end > s.time && gc_integrate(c, &s, t_end)) goto failed;
+    s.time = t_end;
+    if (!gc_all_finite(s.x, GC_NX) || !gc_all_finite(s.d, GC_ND)) {
+        LOG_ERROR(c, "fmi2DoStep: state is not finite after the step from t=%.17g to %.17g "
+                  "(kept the state at t=%.17g)", t0, t_end, t0);
+        c->s.phase = PHASE_ERROR;
+        return fmi2Error;
+    }
+    c->s = s;
+    return fmi2OK;
+failed: /* reason logged where it happened; the state before the step is kept */
+    c->s.phase = PHASE_ERROR;
+    return fmi2Error;
+}
+
+fmi2Status fmi2CancelStep(fmi2Component comp) {
+    gc_instance *c = (gc_instance *)comp;
+    if (c == NULL) return fmi2Error;
+    LOG_ERROR(c, "fmi2CancelStep: doStep is synchronous; nothing to cancel");
+    return fmi2Error;
+}
+
+fmi2Status fmi2GetStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Status *value) {
+    gc_instance *c = (gc_instance *)comp;
+    (void)value;
+    if (c == NULL) return fmi2Error;
+    LOG_ERROR(c, "fmi2GetStatus: status kind %d not provided (doStep is synchronous)",
+              (int)s);
+    return fmi2Error;
+}
+
+fmi2Status fmi2GetRealStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Real *value) {
+    gc_instance *c = (gc_instance *)comp;
+    if (c == NULL) return fmi2Error;
+    if (s == fmi2LastSuccessfulTime && value != NULL) {
+        *value = c->s.time;
+        return fmi2OK;
+    }
+    LOG_ERROR(c, "fmi2GetRealStatus: status kind %d not provided", (int)s);
+    return fmi2Error;
+}
+
+fmi2Status fmi2GetIntegerStatus(fmi2Component comp, const fmi2StatusKind s,
+                                fmi2Integer *value) {
+    gc_instance *c = (gc_instance *)comp;
+    (void)value;
+    if (c == NULL) return fmi2Error;
+    LOG_ERROR(c, "fmi2GetIntegerStatus: status kind %d not provided", (int)s);
+    return fmi2Error;
+}
+
+fmi2Status fmi2GetBooleanStatus(fmi2Component comp, const fmi2StatusKind s,
+                                fmi2Boolean *value) {
+    gc_instance *c = (gc_instance *)comp;
+    if (c == NULL) return fmi2Error;
+    if (s == fmi2Terminated && value != NULL) {
+        *value = fmi2False; /* the FMU never asks to stop the simulation */
+        return fmi2OK;
+    }
+    LOG_ERROR(c, "fmi2GetBooleanStatus: status kind %d not provided", (int)s);
+    return fmi2Error;
+}
+
+fmi2Status fmi2GetStringStatus(fmi2Component comp, const fmi2StatusKind s,
+                               fmi2String *value) {
+    gc_instance *c = (gc_instance *)comp;
+    (void)value;
+    if (c == NULL) return fmi2Error;
+    LOG_ERROR(c, "fmi2GetStringStatus: status kind %d not provided", (int)s);
+    return fmi2Error;
+}

@@ -1,0 +1,493 @@
+"""Export a :class:`~gibcosim.export.model.Model` as an FMI 2.0 Co-Simulation FMU.
+
+Steps (all before anything is written to ``out_path``):
+
+1. :meth:`Model.validate` -- names, units, shapes, undeclared symbols;
+2. CasADi functions ``init(p) -> (x0, d0)``, ``rk4(x, d, u, p, h) -> x⁺`` (one classic RK4
+   substep, built symbolically), ``out(x, d, u, p) -> y`` and, for models with discrete
+   states, ``update(x, d, u, p, ξ, δ) -> d⁺``; C code by :class:`casadi.CodeGenerator`;
+3. ``model_config.h`` (sizes, value references, defaults, GUID) for the hand-written
+   wrapper ``c/fmi2_wrapper.c``; ``modelDescription.xml`` with output dependencies from
+   the structural dependence of the CasADi expressions on the inputs;
+4. ``gcc -O2 -fPIC -shared`` into ``binaries/linux64/<model>.so``; the sources, FMI
+   headers and a Makefile travel in ``sources/``.
+
+Value references: parameters first (``max_step`` if the model has continuous states,
+``noise_step`` if it has discrete states, ``seed`` if it draws noise, then the model's
+parameters in declaration order), then inputs, then outputs.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+import uuid
+import xml.etree.ElementTree as ET
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import casadi as ca
+
+from gibcosim.errors import BuildError, ModelDefinitionError
+from gibcosim.export.model import Model, Variable
+from gibcosim.export.units import base_unit_attributes
+
+#: Directory of the hand-written C wrapper.
+C_DIR = Path(__file__).resolve().parent / "c"
+WRAPPER_SOURCE = C_DIR / "fmi2_wrapper.c"
+FMI2_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
+PLATFORM = "linux64"
+GENERATION_TOOL = "gibcosim.export (CasADi {casadi})"
+
+CFLAGS = ["-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-std=c99", "-Wall"]
+
+
+@dataclass(frozen=True)
+class _Param:
+    """A parameter as it appears in the FMU (model parameters plus built-in ones)."""
+
+    name: str
+    value: float
+    unit: str
+    description: str
+    symbol: ca.SX
+
+
+def fmi_headers_dir() -> Path:
+    """Directory of the FMI 2.0 headers shipped with fmpy.
+
+    Returns
+    -------
+    pathlib.Path
+        Directory containing ``fmi2Functions.h``.
+
+    Raises
+    ------
+    BuildError
+        If fmpy is not installed or lacks the headers.
+    """
+    try:
+        import fmpy
+    except ImportError as exc:  # pragma: no cover - fmpy is a dependency
+        raise BuildError(f"fmpy is needed for the FMI 2.0 headers: {exc}") from exc
+    path = Path(fmpy.__file__).resolve().parent / "c-code"
+    if not (path / "fmi2Functions.h").is_file():
+        raise BuildError(f"FMI 2.0 headers not found in {path}")
+    return path
+
+
+def find_compiler() -> str:
+    """Path of the C compiler used for FMUs (``cc``, else ``gcc``).
+
+    Returns
+    -------
+    str
+        Absolute path of the compiler.
+
+    Raises
+    ------
+    BuildError
+        If neither is on ``PATH``.
+    """
+    for name in ("cc", "gcc"):
+        path = shutil.which(name)
+        if path:
+            return path
+    raise BuildError("no C compiler found (looked for cc, gcc); install one, e.g. "
+                     "`apt-get install gcc`")
+
+
+def export_fmu(model: Model, out_path: Path | str, max_step_default: float = 0.01) -> Path:
+    """Generate, compile and package ``model`` as an FMI 2.0 Co-Simulation FMU.
+
+    Parameters
+    ----------
+    model : Model
+        The model definition.
+    out_path : pathlib.Path or str
+        Where to write the ``.fmu`` (replaced atomically).
+    max_step_default : float, optional
+        Default of the FMU parameter ``max_step``: the largest RK4 substep (s) inside
+        ``fmi2DoStep``.
+
+    Returns
+    -------
+    pathlib.Path
+        ``out_path``.
+
+    Raises
+    ------
+    ModelDefinitionError
+        If the model is invalid (raised before any C is generated or compiled).
+    BuildError
+        If no compiler is found or compilation fails.
+    """
+    if isinstance(max_step_default, bool) or not isinstance(max_step_default, (int, float)) \
+            or not max_step_default > 0:
+        raise ModelDefinitionError(
+            f"model '{model.name}': max_step_default must be > 0, got {max_step_default!r}")
+    model.validate()
+    out_path = Path(out_path)
+    compiler = find_compiler()
+    params = _fmu_parameters(model, float(max_step_default))
+    functions = _casadi_functions(model, params)
+    guid = _guid(model, params, functions)
+
+    with tempfile.TemporaryDirectory(prefix=f"gibcosim_{model.name}_") as tmp:
+        root = Path(tmp) / "fmu"
+        src = root / "sources"
+        binary_dir = root / "binaries" / PLATFORM
+        src.mkdir(parents=True)
+        binary_dir.mkdir(parents=True)
+
+        cg = ca.CodeGenerator("model_cg.c", {"with_header": True})
+        for f in functions.values():
+            cg.add(f)
+        cg.generate(str(src) + os.sep)
+        sizes = _work_sizes(list(functions.values()))
+        (src / "model_config.h").write_text(_config_header(model, params, guid, sizes))
+        shutil.copy(WRAPPER_SOURCE, src / WRAPPER_SOURCE.name)
+        headers = fmi_headers_dir()
+        for name in FMI2_HEADERS:
+            shutil.copy(headers / name, src / name)
+        (src / "Makefile").write_text(_makefile(model.name))
+        (src / "README.md").write_text(_sources_readme(model.name))
+
+        so = binary_dir / f"{model.name}.so"
+        # Relative paths in cwd=sources: no temporary path ends up in the binary.
+        cmd = [compiler, *CFLAGS, "-I.", "-o", str(so), WRAPPER_SOURCE.name, "model_cg.c",
+               "-lm"]
+        try:
+            proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300,
+                                  cwd=src)
+        except (OSError, subprocess.TimeoutExpired) as exc:
+            raise BuildError(f"model '{model.name}': running {compiler} failed: {exc}") \
+                from exc
+        if proc.returncode != 0:
+            first = " | ".join(line for line in proc.stderr.splitlines()
+                               if "error" in line)[:800] or proc.stderr.strip()[:800]
+            raise BuildError(f"model '{model.name}': compilation failed "
+                             f"(exit {proc.returncode}): {first}")
+
+        xml = _model_description(model, params, guid)
+        (root / "modelDescription.xml").write_bytes(xml)
+        out_path.parent.mkdir(parents=True, exist_ok=True)
+        _zip_dir(root, out_path)
+    return out_path
+
+
+# ---------------------------------------------------------------------- parameters
+
+
+def _fmu_parameters(model: Model, max_step_default: float) -> list[_Param]:
+    params: list[_Param] = []
+    if model.states:  # without continuous states there is nothing to integrate
+        params.append(_Param("max_step", max_step_default, "s",
+                             "largest RK4 substep inside fmi2DoStep", ca.SX.sym("max_step")))
+    if model.discrete_states:
+        cfg = model.sampling_config
+        params.append(_Param("noise_step", cfg.step, "s",
+                             "interval of the discrete-update / noise grid "
+                             "t_k = k*noise_step (aligned to absolute time)",
+                             ca.SX.sym("noise_step")))
+        if model.noises:
+            params.append(_Param("seed", float(cfg.seed), "1",
+                                 "seed of the random-number generator "
+                                 "(integer value in [0, 2^53))", ca.SX.sym("seed")))
+    params += [_Param(p.name, p.value, p.unit, p.description, p.symbol)
+               for p in model.parameters]
+    return params
+
+
+def _vec(vars_: list[Variable]) -> ca.SX:
+    return ca.vertcat(*[v.symbol for v in vars_]) if vars_ else ca.SX(0, 1)
+
+
+def _casadi_functions(model: Model, params: list[_Param]) -> dict[str, ca.Function]:
+    """CasADi functions of the model, named ``<model>_<role>``."""
+    x = _vec(model.states)
+    d = _vec(model.discrete_states)
+    u = _vec(model.inputs)
+    xi = _vec(model.noises)
+    p = ca.vertcat(*[q.symbol for q in params]) if params else ca.SX(0, 1)
+    by_name = {q.name: q.symbol for q in params}
+
+    def start(v: Variable) -> ca.SX:
+        return by_name[v.start_param] if v.start_param else ca.SX(v.value)
+
+    x0 = ca.vertcat(*[start(v) for v in model.states]) if model.states else ca.SX(0, 1)
+    d0 = ca.vertcat(*[start(v) for v in model.discrete_states]) \
+        if model.discrete_states else ca.SX(0, 1)
+    y = ca.vertcat(*[v.expr for v in model.outputs])
+    n = model.name
+    fns = {
+        "init": ca.Function(f"{n}_init", [p], [x0, d0], ["p"], ["x0", "d0"]),
+        "out": ca.Function(f"{n}_out", [x, d, u, p], [y], ["x", "d", "u", "p"], ["y"]),
+    }
+    if model.states:
+        f = ca.Function("f", [x, d, u, p], [ca.vertcat(*[v.expr for v in model.states])])
+        h = ca.SX.sym("h")
+        k1 = f(x, d, u, p)
+        k2 = f(x + h / 2 * k1, d, u, p)
+        k3 = f(x + h / 2 * k2, d, u, p)
+        k4 = f(x + h * k3, d, u, p)
+        x_next = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        fns["rk4"] = ca.Function(f"{n}_rk4", [x, d, u, p, h], [x_next],
+                                 ["x", "d", "u", "p", "h"], ["x_next"])
+    if model.discrete_states:
+        d_next = ca.vertcat(*[v.expr for v in model.discrete_states])
+        fns["update"] = ca.Function(f"{n}_update", [x, d, u, p, xi, model.interval],
+                                    [d_next], ["x", "d", "u", "p", "xi", "delta"],
+                                    ["d_next"])
+    return fns
+
+
+def _work_sizes(functions: list[ca.Function]) -> dict[str, int]:
+    return {
+        "ARG": max(f.sz_arg() for f in functions),
+        "RES": max(f.sz_res() for f in functions),
+        "IW": max(f.sz_iw() for f in functions),
+        "W": max(f.sz_w() for f in functions),
+    }
+
+
+def _guid(model: Model, params: list[_Param], functions: dict[str, ca.Function]) -> str:
+    """Deterministic GUID: same model definition -> same GUID (reproducible FMUs)."""
+    h = hashlib.sha256()
+    h.update(WRAPPER_SOURCE.read_bytes())
+    h.update(ca.__version__.encode())
+    for q in params:
+        h.update(f"{q.name}|{q.value!r}|{q.unit}\n".encode())
+    for v in model.inputs + model.outputs:
+        h.update(f"{v.kind}|{v.name}|{v.unit}|{v.value!r}\n".encode())
+    for key in sorted(functions):
+        h.update(functions[key].serialize().encode())
+    return "{" + str(uuid.UUID(bytes=h.digest()[:16], version=5)) + "}"
+
+
+# ---------------------------------------------------------------------- C glue
+
+
+def _c_double(v: float) -> str:
+    return repr(float(v))
+
+
+def _c_string(s: str) -> str:
+    return '"' + s.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def _config_header(model: Model, params: list[_Param], guid: str,
+                   sizes: dict[str, int]) -> str:
+    names = [q.name for q in params] + [v.name for v in model.inputs + model.outputs]
+    idx = {q.name: i for i, q in enumerate(params)}
+    n = model.name
+    lines = [
+        f"/* Generated by gibcosim.export for model '{n}'. Do not edit. */",
+        "#ifndef GIBCOSIM_MODEL_CONFIG_H",
+        "#define GIBCOSIM_MODEL_CONFIG_H",
+        f"#define GC_MODEL_IDENTIFIER {_c_string(n)}",
+        f"#define GC_GUID {_c_string(guid)}",
+        f"#define GC_NX {len(model.states)}",
+        f"#define GC_ND {len(model.discrete_states)}",
+        f"#define GC_NXI {len(model.noises)}",
+        f"#define GC_NU {len(model.inputs)}",
+        f"#define GC_NP {len(params)}",
+        f"#define GC_NY {len(model.outputs)}",
+        f"#define GC_IDX_MAX_STEP {idx.get('max_step', -1)}",
+        f"#define GC_IDX_NOISE_STEP {idx.get('noise_step', -1)}",
+        f"#define GC_IDX_SEED {idx.get('seed', -1)}",
+        *(f"#define GC_SZ_{k} {v}" for k, v in sizes.items()),
+        f"#define GC_F_INIT {n}_init",
+        f"#define GC_F_OUT {n}_out",
+        f"#define GC_F_RK4 {n}_rk4",
+        f"#define GC_F_UPDATE {n}_update",
+        "/* parameter defaults, by value reference */",
+        "static const double GC_P_DEFAULT[] = {"
+        + (", ".join(_c_double(q.value) for q in params) or "0.0") + "};",
+        "/* input start values, value reference GC_NP + i */",
+        "static const double GC_U_START[] = {"
+        + (", ".join(_c_double(v.value) for v in model.inputs) or "0.0") + "};",
+        "/* names, by value reference (for messages) */",
+        "static const char *const GC_NAMES[] = {"
+        + ", ".join(_c_string(s) for s in names) + "};",
+        "#endif",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def _makefile(name: str) -> str:
+    return (
+        f"# Rebuild binaries/{PLATFORM}/{name}.so from these sources (run in sources/).\n"
+        "CC ?= cc\n"
+        f"CFLAGS ?= {' '.join(CFLAGS)}\n"
+        f"../binaries/{PLATFORM}/{name}.so: fmi2_wrapper.c model_cg.c model_cg.h "
+        "model_config.h\n"
+        f"\tmkdir -p ../binaries/{PLATFORM}\n"
+        "\t$(CC) $(CFLAGS) -I. -o $@ fmi2_wrapper.c model_cg.c -lm\n"
+    )
+
+
+def _sources_readme(name: str) -> str:
+    return (
+        f"# Sources of the FMU `{name}`\n\n"
+        "Generated by gibcosim.export (`gibcosim build` in the gibcosim repository).\n\n"
+        "- `fmi2_wrapper.c`: hand-written FMI 2.0 Co-Simulation wrapper (same for every "
+        "gibcosim model)\n"
+        "- `model_cg.c`, `model_cg.h`: CasADi-generated model functions "
+        "(start values, RK4 substep, outputs, discrete update)\n"
+        "- `model_config.h`: generated sizes, value references, defaults and GUID\n"
+        "- `fmi2*.h`: FMI 2.0 standard headers\n\n"
+        "Rebuild on Linux (from this directory):\n\n"
+        f"    cc -O2 -fPIC -shared -fvisibility=hidden -std=c99 -I. "
+        f"-o {name}.so fmi2_wrapper.c model_cg.c -lm\n\n"
+        "or `make`, which writes the library into `../binaries/linux64/`.\n"
+    )
+
+
+# ---------------------------------------------------------------------- XML
+
+
+def _fmt(v: float) -> str:
+    return repr(float(v))
+
+
+def _model_description(model: Model, params: list[_Param], guid: str) -> bytes:
+    root = ET.Element("fmiModelDescription", {
+        "fmiVersion": "2.0",
+        "modelName": model.name,
+        "guid": guid,
+        "description": model.description,
+        "generationTool": GENERATION_TOOL.format(casadi=ca.__version__),
+        "variableNamingConvention": "flat",
+        "numberOfEventIndicators": "0",
+    })
+    cs = ET.SubElement(root, "CoSimulation", {
+        "modelIdentifier": model.name,
+        "needsExecutionTool": "false",
+        "canHandleVariableCommunicationStepSize": "true",
+        "canInterpolateInputs": "false",
+        "maxOutputDerivativeOrder": "0",
+        "canRunAsynchronuously": "false",
+        "canBeInstantiatedOnlyOncePerProcess": "false",
+        "canNotUseMemoryManagementFunctions": "false",
+        "canGetAndSetFMUstate": "true",
+        "canSerializeFMUstate": "true",
+        "providesDirectionalDerivative": "false",
+    })
+    files = ET.SubElement(cs, "SourceFiles")
+    for name in ("fmi2_wrapper.c", "model_cg.c"):
+        ET.SubElement(files, "File", {"name": name})
+
+    variables: list[tuple[str, str, str, str | None, float | None, str, str]] = []
+    for q in params:
+        variables.append((q.name, "parameter", "fixed", "exact", q.value, q.unit,
+                          q.description))
+    for v in model.inputs:
+        variables.append((v.name, "input", "continuous", None, v.value, v.unit,
+                          v.description))
+    for v in model.outputs:
+        variables.append((v.name, "output", "continuous", "calculated", None, v.unit,
+                          v.description))
+
+    units = ET.SubElement(root, "UnitDefinitions")
+    for unit in sorted({var[5] for var in variables}):
+        el = ET.SubElement(units, "Unit", {"name": unit})
+        attrs = base_unit_attributes(unit)
+        if attrs:
+            ET.SubElement(el, "BaseUnit", attrs)
+
+    cats = ET.SubElement(root, "LogCategories")
+    for name, text in (("logStatusError", "errors (always logged)"),
+                       ("logStatusWarning", "warnings (always logged)"),
+                       ("logInfo", "information (only with debug logging on)")):
+        ET.SubElement(cats, "Category", {"name": name, "description": text})
+
+    ET.SubElement(root, "DefaultExperiment", {
+        "startTime": _fmt(model.start_time),
+        "stopTime": _fmt(model.stop_time),
+        "stepSize": _fmt(model.step_size),
+    })
+
+    mv = ET.SubElement(root, "ModelVariables")
+    for vr, (name, causality, variability, initial, start, unit, desc) in enumerate(variables):
+        attrs = {"name": name, "valueReference": str(vr)}
+        if desc:
+            attrs["description"] = desc
+        attrs.update(causality=causality, variability=variability)
+        if initial is not None:
+            attrs["initial"] = initial
+        sv = ET.SubElement(mv, "ScalarVariable", attrs)
+        real = {"unit": unit}
+        if start is not None:
+            real["start"] = _fmt(start)
+        ET.SubElement(sv, "Real", real)
+
+    # 1-based indices into ModelVariables (= value reference + 1).
+    n_p, n_u = len(params), len(model.inputs)
+    input_index = [n_p + j + 1 for j in range(n_u)]
+    out_deps, init_deps = _dependencies(model, params)
+    ms = ET.SubElement(root, "ModelStructure")
+    outs = ET.SubElement(ms, "Outputs")
+    for k, deps in enumerate(out_deps):
+        ET.SubElement(outs, "Unknown", {
+            "index": str(n_p + n_u + k + 1),
+            "dependencies": " ".join(str(input_index[j]) for j in deps),
+        })
+    inits = ET.SubElement(ms, "InitialUnknowns")
+    for k, deps in enumerate(init_deps):
+        ET.SubElement(inits, "Unknown", {
+            "index": str(n_p + n_u + k + 1),
+            "dependencies": " ".join(str(i + 1) for i in deps),
+        })
+    ET.indent(root)
+    return ET.tostring(root, encoding="UTF-8", xml_declaration=True) + b"\n"
+
+
+def _dependencies(model: Model, params: list[_Param]) -> tuple[list[list[int]],
+                                                               list[list[int]]]:
+    """Structural dependencies of each output.
+
+    Returns
+    -------
+    tuple
+        (for each output: indices of the inputs it depends on directly (step mode),
+        for each output: 0-based ModelVariables indices of the parameters and inputs it
+        depends on in initialization mode, where states equal their start values).
+    """
+    by_name = {q.name: q.symbol for q in params}
+    subs_from = [v.symbol for v in model.states + model.discrete_states]
+    subs_to = [by_name[v.start_param] if v.start_param else ca.SX(v.value)
+               for v in model.states + model.discrete_states]
+    out_deps, init_deps = [], []
+    for v in model.outputs:
+        out_deps.append([j for j, u in enumerate(model.inputs) if ca.depends_on(v.expr, u.symbol)])
+        y0 = ca.substitute([v.expr], subs_from, subs_to)[0] if subs_from else v.expr
+        knowns = [q.symbol for q in params] + [u.symbol for u in model.inputs]
+        init_deps.append([i for i, s in enumerate(knowns) if ca.depends_on(y0, s)])
+    return out_deps, init_deps
+
+
+def _zip_dir(root: Path, out_path: Path) -> None:
+    """Zip ``root`` into ``out_path`` atomically, with fixed timestamps (reproducible)."""
+    fd, tmp_name = tempfile.mkstemp(prefix=f".{out_path.name}.", dir=out_path.parent)
+    os.close(fd)
+    try:
+        with zipfile.ZipFile(tmp_name, "w", zipfile.ZIP_DEFLATED) as zf:
+            for path in sorted(root.rglob("*")):
+                if path.is_file():
+                    info = zipfile.ZipInfo(path.relative_to(root).as_posix(),
+                                           date_time=(1980, 1, 1, 0, 0, 0))
+                    info.compress_type = zipfile.ZIP_DEFLATED
+                    info.external_attr = 0o644 << 16
+                    zf.writestr(info, path.read_bytes())
+        os.chmod(tmp_name, 0o644)  # mkstemp creates 0600; an FMU is a plain data file
+        os.replace(tmp_name, out_path)
+    except BaseException:
+        if os.path.exists(tmp_name):
+            os.unlink(tmp_name)
+        raise

@@ -1,0 +1,86 @@
+"""Known units of gibcosim models and their SI base-unit exponents.
+
+FMI 2.0 describes a unit by the exponents of the SI base units (plus ``rad``) and an
+optional factor/offset. Only the units in :data:`KNOWN_UNITS` may be used in a model:
+a typo such as ``"Nm"`` is then caught before anything is compiled instead of ending up
+as an undefined unit in ``modelDescription.xml``.
+
+Unit strings follow the FMI/Modelica convention: ``.`` separates factors, ``/`` one
+divisor, a trailing digit is an exponent (``kg.m2`` = kg·m², ``N2/s`` = N²/s).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from types import MappingProxyType
+
+#: Base-unit exponents (FMI 2.0 ``BaseUnit`` attributes) and, for non-SI units, a factor.
+_UNITS: dict[str, dict[str, float]] = {
+    "1": {},
+    "s": {"s": 1},
+    "m": {"m": 1},
+    "rad": {"rad": 1},
+    "deg": {"rad": 1, "factor": 0.017453292519943295},
+    "kg": {"kg": 1},
+    "m/s": {"m": 1, "s": -1},
+    "m/s2": {"m": 1, "s": -2},
+    "rad/s": {"rad": 1, "s": -1},
+    "rad/s2": {"rad": 1, "s": -2},
+    "1/s": {"s": -1},
+    "N": {"kg": 1, "m": 1, "s": -2},
+    "N.m": {"kg": 1, "m": 2, "s": -2},
+    "N.s": {"kg": 1, "m": 1, "s": -1},
+    "N.m.s": {"kg": 1, "m": 2, "s": -1},
+    # mass / inertia terms of a 3-DOF mass matrix (rows: N, N, N.m; columns: m/s2, rad/s2)
+    "kg.m": {"kg": 1, "m": 1},
+    "kg.m2": {"kg": 1, "m": 2},
+    # damping terms (rows: N, N, N.m; columns: m/s, rad/s)
+    "kg/s": {"kg": 1, "s": -1},
+    "kg.m/s": {"kg": 1, "m": 1, "s": -1},
+    "kg.m2/s": {"kg": 1, "m": 2, "s": -1},
+    # white-noise intensities (variance per unit bandwidth) of force and moment rates
+    "N2/s": {"kg": 2, "m": 2, "s": -5},
+    "N2.m2/s": {"kg": 2, "m": 4, "s": -5},
+    "N2": {"kg": 2, "m": 2, "s": -4},
+    "N2.m2": {"kg": 2, "m": 4, "s": -4},
+}
+
+#: Read-only view: unit name -> BaseUnit attributes (exponents and optional ``factor``).
+KNOWN_UNITS: Mapping[str, Mapping[str, float]] = MappingProxyType(_UNITS)
+
+
+def is_known_unit(unit: str) -> bool:
+    """Return whether ``unit`` is in the table of known units.
+
+    Parameters
+    ----------
+    unit : str
+        Unit string, e.g. ``"N.m"``.
+
+    Returns
+    -------
+    bool
+        True if the unit can be used in a model.
+    """
+    return unit in _UNITS
+
+
+def base_unit_attributes(unit: str) -> dict[str, str]:
+    """XML attributes of the FMI 2.0 ``BaseUnit`` element of a known unit.
+
+    Parameters
+    ----------
+    unit : str
+        A unit from :data:`KNOWN_UNITS`.
+
+    Returns
+    -------
+    dict of str to str
+        Attribute name -> value, e.g. ``{"kg": "1", "m": "1", "s": "-2"}`` for ``N``.
+    """
+    attrs: dict[str, str] = {}
+    for key in ("kg", "m", "s", "A", "K", "mol", "cd", "rad", "factor", "offset"):
+        if key in _UNITS[unit]:
+            value = _UNITS[unit][key]
+            attrs[key] = repr(float(value)) if key in ("factor", "offset") else str(int(value))
+    return attrs

@@ -1,0 +1,93 @@
+"""3-DOF dynamic-positioning vessel: the DP plant of gibcosim.
+
+    η̇ = R(ψ) ν,      M ν̇ + D ν = τ + Δ
+
+η = [x, y, ψ] earth-fixed (north, east, heading), ν = [u, v, r] body-fixed (surge, sway,
+yaw rate), τ the control and Δ the disturbance forces/moment in the body frame. M and D
+are full 3x3 parameter matrices (defaults: the "Northern Clipper" supply vessel of
+PAPER-NOTES eq. 41). The interface is documented in docs/dp_plant_interface.md.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+
+from gibcosim.export.model import Model
+
+#: Paper eq. 41 (Fossen & Strand 1999), SI units.
+M_DEFAULT = ((5.3122e6, 0.0, 0.0), (0.0, 8.2831e6, 0.0), (0.0, 0.0, 3.7454e9))
+D_DEFAULT = ((5.0242e4, 0.0, 0.0), (0.0, 2.7229e5, -4.3933e6), (0.0, -4.3933e6, 4.1894e8))
+
+# Units of M[i][j] and D[i][j]: rows are X, Y (N) and N (N.m); columns act on the surge/
+# sway (m/s, m/s2) or the yaw (rad/s, rad/s2) motion.
+_M_UNITS = (("kg", "kg", "kg.m"), ("kg", "kg", "kg.m"), ("kg.m", "kg.m", "kg.m2"))
+_D_UNITS = (("kg/s", "kg/s", "kg.m/s"), ("kg/s", "kg/s", "kg.m/s"),
+            ("kg.m/s", "kg.m/s", "kg.m2/s"))
+
+
+def _inv3(a: ca.SX) -> ca.SX:
+    """Inverse of a 3x3 matrix by the adjugate (explicit, no symbolic factorisation)."""
+    c = ca.SX(3, 3)
+    for i in range(3):
+        for j in range(3):
+            r = [k for k in range(3) if k != j]
+            s = [k for k in range(3) if k != i]
+            minor = a[r[0], s[0]] * a[r[1], s[1]] - a[r[0], s[1]] * a[r[1], s[0]]
+            c[i, j] = (-1) ** (i + j) * minor
+    det = a[0, 0] * c[0, 0] + a[0, 1] * c[1, 0] + a[0, 2] * c[2, 0]
+    return c / det
+
+
+def build_model() -> Model:
+    """Build the vessel model (see module docstring).
+
+    Returns
+    -------
+    Model
+        Model ``vessel``: inputs tau_X, tau_Y, tau_N, Delta_X, Delta_Y, Delta_N; outputs
+        x, y, psi, u, v, r; parameters M11..M33, D11..D33, x0, y0, psi0, u0, v0, r0.
+    """
+    m = Model("vessel", description="3-DOF DP vessel: eta' = R(psi) nu, M nu' + D nu = "
+              "tau + Delta (body-frame forces)")
+    specs = (("x", "m", "north position (earth-fixed)"),
+             ("y", "m", "east position (earth-fixed)"),
+             ("psi", "rad", "heading, from north towards east"),
+             ("u", "m/s", "surge velocity (body frame)"),
+             ("v", "m/s", "sway velocity (body frame)"),
+             ("r", "rad/s", "yaw rate"))
+    s = {name: m.state(name, unit=unit, start_param=f"{name}0", description=desc)
+         for name, unit, desc in specs}
+    tau = ca.vertcat(
+        m.input("tau_X", unit="N", description="control surge force (body frame)"),
+        m.input("tau_Y", unit="N", description="control sway force (body frame)"),
+        m.input("tau_N", unit="N.m", description="control yaw moment"),
+    )
+    delta = ca.vertcat(
+        m.input("Delta_X", unit="N", description="disturbance surge force (body frame)"),
+        m.input("Delta_Y", unit="N", description="disturbance sway force (body frame)"),
+        m.input("Delta_N", unit="N.m", description="disturbance yaw moment"),
+    )
+    mass = ca.SX(3, 3)
+    damp = ca.SX(3, 3)
+    for i in range(3):
+        for j in range(3):
+            mass[i, j] = m.parameter(f"M{i + 1}{j + 1}", M_DEFAULT[i][j], unit=_M_UNITS[i][j],
+                                     description=f"mass matrix incl. added mass, entry "
+                                                 f"({i + 1},{j + 1})")
+            damp[i, j] = m.parameter(f"D{i + 1}{j + 1}", D_DEFAULT[i][j], unit=_D_UNITS[i][j],
+                                     description=f"linear damping matrix, entry "
+                                                 f"({i + 1},{j + 1})")
+    psi = s["psi"]
+    nu = ca.vertcat(s["u"], s["v"], s["r"])
+    rot = ca.vertcat(ca.horzcat(ca.cos(psi), -ca.sin(psi), 0),
+                     ca.horzcat(ca.sin(psi), ca.cos(psi), 0),
+                     ca.horzcat(0, 0, 1))
+    eta_dot = rot @ nu
+    nu_dot = _inv3(mass) @ (tau + delta - damp @ nu)
+    for k, name in enumerate(("x", "y", "psi")):
+        m.ode(s[name], eta_dot[k])
+    for k, name in enumerate(("u", "v", "r")):
+        m.ode(s[name], nu_dot[k])
+    for name, unit, desc in specs:
+        m.output(name, s[name], unit=unit, description=desc)
+    return m

@@ -402,7 +402,7 @@ class NativeUnit(Unit):
         if self.phase is not Phase.STEPPING and self.phase is not Phase.INITIALIZING:
             self._require("get", *_GET_SET_PHASES)
         if self._dirty:
-            return self._guard("get", self._get, acc[0])
+            self._guard("get", self._refresh)
         return self.values[acc[0]]
 
     def set_from(self, acc: tuple[np.ndarray, bool], values: np.ndarray) -> None:
@@ -424,14 +424,19 @@ class NativeUnit(Unit):
         self.values[refs] = values
         self._dirty = True
 
+    def _refresh(self) -> None:
+        """Recompute the outputs after inputs changed or a step; reject non-finite values."""
+        self.compute_outputs(self.time if self.time is not None else 0.0)
+        self._dirty = False
+        # one sum is the cheapest finiteness test; the names are worked out only on failure
+        if not math.isfinite(self.values.sum()):
+            bad = [f"{self.name}.{v.name} = {float(self.values[v.vr])!r}" for v in self._vars
+                   if not math.isfinite(self.values[v.vr])]
+            raise UnitError(self.name, "get", f"non-finite output value: {', '.join(bad)}", self.time)
+
     def _get(self, refs: np.ndarray) -> np.ndarray:
         if self._dirty:
-            self.compute_outputs(self.time if self.time is not None else 0.0)
-            self._dirty = False
-            if not np.all(np.isfinite(self.values)):
-                bad = [f"{self.name}.{v.name} = {float(self.values[v.vr])!r}" for v in self._vars
-                       if not math.isfinite(self.values[v.vr])]
-                raise UnitError(self.name, "get", f"non-finite output value: {', '.join(bad)}", self.time)
+            self._refresh()
         return self.values[refs]
 
     def _do_step(self, t: float, h: float) -> None:

@@ -23,7 +23,6 @@ from __future__ import annotations
 import csv
 import fnmatch
 import json
-import math
 import sys
 import tempfile
 from dataclasses import dataclass, field

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from gibcosim.master import RunResult
-from gibcosim.metrics import DOFS, FORCES, compute_metrics
+from gibcosim.metrics import FORCES, compute_metrics
 from gibcosim.recorder import Recorder
 from gibcosim.scenario import Scenario, load_scenario
 

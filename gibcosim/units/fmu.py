@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import ctypes
 import hashlib
-import os
 import platform
 import shutil
 import sys
@@ -256,9 +255,6 @@ class FmuUnit(Unit):
         return self._vars
 
     def feedthrough(self) -> Mapping[str, tuple[str, ...] | None]:
-        inputs_by_index = {}
-        for i, sv in enumerate(self.md.modelVariables):
-            inputs_by_index[id(sv)] = sv
         result: dict[str, tuple[str, ...] | None] = {}
         for unknown in self.md.outputs:
             sv = unknown.variable

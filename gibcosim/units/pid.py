@@ -16,7 +16,6 @@ I_{k+1} = I_k + h e_k (forward Euler). τ has direct feedthrough from every inpu
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
 from typing import Any
 
 import numpy as np

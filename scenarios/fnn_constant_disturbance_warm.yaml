@@ -1,0 +1,38 @@
+# Adaptive neuro-fuzzy (ANFIS) backstepping, warm start from params/fnn_warm.yaml, constant disturbance.
+# Plant, disturbance, set-point and metrics as scenarios/constant_disturbance.yaml; see docs/fnn_controller.md.
+name: fnn_constant_disturbance_warm
+description: Adaptive neuro-fuzzy (ANFIS) backstepping, warm start from params/fnn_warm.yaml, constant disturbance
+time: {start: 0.0, stop: 300.0, step: 0.1}
+seed: 7
+units:
+  vessel:
+    fmu: ../fmus/vessel.fmu
+    parameters: {x0: 10, y0: 10, psi0: 10 deg}
+  disturbance:
+    fmu: ../fmus/constant_disturbance.fmu
+    parameters: {c_X: 1000, c_Y: 2000, c_N: 1500}
+  controller:
+    type: fnn_backstepping
+    parameters:
+      K1: [0.05248, 0.05983, 0.11345]
+      K2: [1.0122e6, 1.3843e6, 3.3014e8]
+      gamma: [6.6e4, 1.0e5, 7.0e6]
+      sigma: [1.5e-8, 1.0e-8, 1.4e-10]
+      # premises, initial consequents and input scales from the offline fit (gibcosim train);
+      # relative to the repository's scenarios/ folder (see docs/fnn_controller.md)
+      warm_start: params/fnn_warm.yaml
+      integrator: exact
+connections:
+  - {from: vessel, to: controller}          # x y psi u v r, matched by name
+  - {from: controller.tau_X, to: vessel.tau_X}
+  - {from: controller.tau_Y, to: vessel.tau_Y}
+  - {from: controller.tau_N, to: vessel.tau_N}
+  - {from: disturbance, to: vessel}         # Delta_X Delta_Y Delta_N
+  - {from: vessel.psi, to: disturbance.psi}
+setpoint: {x: 0, y: 0, psi: 0 deg}
+record: ["vessel.*", "controller.*", "disturbance.Delta_*"]
+metrics:
+  plant: vessel
+  controller: controller
+  settle_band: {x: 0.1, y: 0.1, psi: 0.5 deg}
+  after: 80

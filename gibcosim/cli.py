@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import sys
 import traceback
+import warnings
 from pathlib import Path
 
 from gibcosim.errors import InvalidInputError, RunError
@@ -135,6 +136,10 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``gibcosim`` command; returns the exit code."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    if not args.debug:
+        # one line per warning, no source line, like the errors
+        warnings.showwarning = lambda message, category, *rest, **kw: print(
+            f"gibcosim: warning: {message}", file=sys.stderr)
     try:
         return args.func(args)
     except InvalidInputError as exc:

@@ -19,6 +19,7 @@ import fnmatch
 import hashlib
 import math
 import re
+import warnings
 import zlib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -33,7 +34,8 @@ from gibcosim.units.base import Causality, Unit, Variability
 
 TOP_KEYS = {"name", "description", "time", "seed", "algorithm", "units", "connections", "setpoint",
             "record", "events", "metrics", "regression"}
-UNIT_KEYS = {"fmu", "type", "parameters", "start", "every", "fmi_type", "description"}
+UNIT_KEYS = {"fmu", "type", "parameters", "start", "every", "fmi_type", "description", "variables",
+             "feedthrough", "solver", "max_step"}
 METRIC_KEYS = {"plant", "controller", "settle_band", "after", "hold"}
 EVENT_ACTIONS = ("set", "override", "bias", "reset")
 
@@ -86,6 +88,10 @@ class UnitSpec:
     start: dict[str, float] = field(default_factory=dict)
     every: int = 1
     fmi_type: str = "CoSimulation"
+    variables: dict[str, str] = field(default_factory=dict)
+    feedthrough: dict[str, list[str]] | None = None
+    solver: str = "rk4"
+    max_step: float = 0.01
 
 
 @dataclass
@@ -314,6 +320,28 @@ def load_scenario(path: str | Path, *, describe: bool = True) -> Scenario:
         if fmi_type not in ("CoSimulation", "ModelExchange"):
             raise ld.error(f"{up}.fmi_type", f"expected CoSimulation or ModelExchange, found {fmi_type!r}")
         spec.fmi_type = fmi_type
+        if spec.fmu is None:
+            for key in ("variables", "feedthrough", "solver", "max_step"):
+                if key in udoc:
+                    raise ld.error(f"{up}.{key}", f"'{key}' applies to FMU units only")
+        names = ld.mapping(udoc.get("variables"), f"{up}.variables")
+        for k, v in names.items():
+            if not isinstance(k, str) or not isinstance(v, str):
+                raise ld.error(f"{up}.variables.{k}", f"expected 'interface_name: fmu_name', found {k!r}: {v!r}")
+        spec.variables = dict(names)
+        if "feedthrough" in udoc:
+            ft = ld.mapping(udoc["feedthrough"], f"{up}.feedthrough")
+            for k, v in ft.items():
+                if not isinstance(v, list) or not all(isinstance(x, str) for x in v):
+                    raise ld.error(f"{up}.feedthrough.{k}", f"expected a list of input names, found {v!r}")
+            spec.feedthrough = {str(k): list(v) for k, v in ft.items()}
+        solver = udoc.get("solver", "rk4")
+        if solver not in ("rk4", "cvode"):
+            raise ld.error(f"{up}.solver", f"expected rk4 or cvode, found {solver!r}")
+        spec.solver = solver
+        spec.max_step = ld.number(udoc.get("max_step", 0.01), f"{up}.max_step")
+        if spec.max_step <= 0:
+            raise ld.error(f"{up}.max_step", f"expected a step > 0, found {spec.max_step}")
         specs[uname] = spec
 
     conn_doc = doc.get("connections", [])
@@ -405,6 +433,8 @@ def _make_unit(spec: UnitSpec, seed: int, ld: _Loader) -> Unit:
     up = f"units.{spec.name}"
     if spec.fmu is not None:
         from gibcosim.units.fmu import FmuUnit
+        from gibcosim.units.fmu_me import FmuModelExchangeUnit
+        from gibcosim.units.mapped import PLANT_PARAMETERS, MappedUnit, check_plant_interface
 
         try:
             from gibcosim.export.build import ensure_fmu
@@ -413,9 +443,23 @@ def _make_unit(spec: UnitSpec, seed: int, ld: _Loader) -> Unit:
         try:
             if ensure_fmu is not None:
                 ensure_fmu(spec.fmu)
-            return FmuUnit(spec.name, spec.fmu, spec.fmi_type)
+            if spec.fmi_type == "ModelExchange":
+                inner: Unit = FmuModelExchangeUnit(spec.name, spec.fmu, max_step=spec.max_step, solver=spec.solver)
+            else:
+                inner = FmuUnit(spec.name, spec.fmu, spec.fmi_type)
         except InvalidInputError as exc:
             raise ld.error(f"{up}.fmu", str(exc)) from None
+        if not spec.variables and spec.feedthrough is None:
+            return inner
+        try:
+            unit = MappedUnit(inner, spec.variables, feedthrough=spec.feedthrough)
+            sets = [k for k in (*spec.parameters, *spec.start) if k in PLANT_PARAMETERS]
+            for message in check_plant_interface(unit, spec.name, str(spec.fmu), scenario_parameters=sets):
+                warnings.warn(f"{ld.file}: {message}", stacklevel=2)
+        except InvalidInputError as exc:
+            inner.terminate()
+            raise ld.error(f"{up}.variables", str(exc)) from None
+        return unit
     from gibcosim.units.registry import unit_class
 
     try:
@@ -465,12 +509,15 @@ def _check_names(scen: Scenario, ld: _Loader, units: dict[str, Unit], raw_conns,
                                    f"unit '{name}' has no parameter '{key}' (parameters: "
                                    f"{_valid(unit, (Causality.PARAMETER,))})")
                 spec.start[key] = value
+        # FMUs may also take start values of outputs that are states (initial="exact"),
+        # e.g. a Model Exchange plant without x0..r0 parameters
+        settable = (Causality.PARAMETER, Causality.INPUT) + ((Causality.OUTPUT,) if spec.fmu is not None else ())
         for key in list(spec.start):
             var = by_name.get(key)
-            if var is None or var.causality not in (Causality.PARAMETER, Causality.INPUT):
+            if var is None or var.causality not in settable:
                 raise ld.error(f"units.{name}.start.{key}",
-                               f"unit '{name}' has no input or parameter '{key}' (valid: "
-                               f"{_valid(unit, (Causality.PARAMETER, Causality.INPUT))})")
+                               f"unit '{name}' has no {' or '.join(c.value for c in settable)} '{key}' (valid: "
+                               f"{_valid(unit, settable)})")
         if spec.fmu is not None and "seed" in by_name and "seed" not in spec.start \
                 and by_name["seed"].causality is Causality.PARAMETER:
             spec.start["seed"] = float(_seed_for(scen.seed, name))

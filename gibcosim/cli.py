@@ -136,6 +136,7 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``gibcosim`` command; returns the exit code."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    shown = warnings.showwarning
     if not args.debug:
         # one line per warning, no source line, like the errors
         warnings.showwarning = lambda message, category, *rest, **kw: print(
@@ -161,6 +162,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"gibcosim: internal error: {type(exc).__name__}: {exc} (rerun with --debug for the traceback)",
               file=sys.stderr)
         return EXIT_FAILED
+    finally:
+        warnings.showwarning = shown
 
 
 if __name__ == "__main__":

@@ -170,7 +170,54 @@ class _Accessor:
         self.view = np.ctypeslib.as_array(self.c_vals)
 
 
-class FmuUnit(Unit):
+class RealAccess:
+    """Real get/set through fmpy's raw ctypes functions with preallocated buffers.
+
+    Shared by the Co-Simulation and Model-Exchange adapters. The host class provides
+    ``_component``, ``_c_get``, ``_c_set``, ``fmi3``, ``_by_vr``, ``_vr_type``,
+    ``_real_type``, ``_accessors``, ``phase``, ``_require`` and ``_fail``.
+    """
+
+    def accessor(self, refs: np.ndarray) -> _Accessor:
+        """Return a preallocated accessor for ``refs`` (cached)."""
+        refs = np.asarray(refs, dtype=np.int64)
+        key = refs.tobytes()
+        acc = self._accessors.get(key)
+        if acc is None:
+            unknown = [int(r) for r in refs if int(r) not in self._by_vr]
+            if unknown:
+                raise UnitError(self.name, "get/set", f"unknown value reference(s) {unknown}", self.time)
+            acc = self._accessors[key] = _Accessor(refs, self._vr_type, self._real_type)
+        return acc
+
+    def get_into(self, acc: _Accessor) -> np.ndarray:
+        """Read the accessor's variables into its buffer and return the buffer view."""
+        if self.phase not in _GET_SET_PHASES:
+            self._require("get", *_GET_SET_PHASES)
+        status = self._c_get(self._component, acc.c_refs, acc.n, acc.c_vals, acc.n) if self.fmi3 else \
+            self._c_get(self._component, acc.c_refs, acc.n, acc.c_vals)
+        if status > 1:
+            self._fail("get", status)
+        return acc.view
+
+    def set_from(self, acc: _Accessor, values: np.ndarray) -> None:
+        """Write ``values`` to the accessor's variables."""
+        if self.phase not in _GET_SET_PHASES and self.phase is not Phase.SETUP:
+            self._require("set", Phase.SETUP, *_GET_SET_PHASES)
+        acc.view[:] = values
+        status = self._c_set(self._component, acc.c_refs, acc.n, acc.c_vals, acc.n) if self.fmi3 else \
+            self._c_set(self._component, acc.c_refs, acc.n, acc.c_vals)
+        if status > 1:
+            self._fail("set", status)
+
+    def _get(self, refs: np.ndarray) -> np.ndarray:
+        return self.get_into(self.accessor(refs)).copy()
+
+    def _set(self, refs: np.ndarray, values: np.ndarray) -> None:
+        self.set_from(self.accessor(refs), np.asarray(values, dtype=float))
+
+
+class FmuUnit(RealAccess, Unit):
     """An FMI 2.0 or 3.0 Co-Simulation FMU (through fmpy).
 
     Parameters
@@ -316,44 +363,6 @@ class FmuUnit(Unit):
 
     def _exit_initialization(self) -> None:
         self._checked("exit_initialization", self._fmu.exitInitializationMode)
-
-    def accessor(self, refs: np.ndarray) -> _Accessor:
-        """Return a preallocated accessor for ``refs`` (cached)."""
-        refs = np.asarray(refs, dtype=np.int64)
-        key = refs.tobytes()
-        acc = self._accessors.get(key)
-        if acc is None:
-            unknown = [int(r) for r in refs if int(r) not in self._by_vr]
-            if unknown:
-                raise UnitError(self.name, "get/set", f"unknown value reference(s) {unknown}", self.time)
-            acc = self._accessors[key] = _Accessor(refs, self._vr_type, self._real_type)
-        return acc
-
-    def get_into(self, acc: _Accessor) -> np.ndarray:
-        """Read the accessor's variables into its buffer and return the buffer view."""
-        if self.phase not in _GET_SET_PHASES:
-            self._require("get", *_GET_SET_PHASES)
-        status = self._c_get(self._component, acc.c_refs, acc.n, acc.c_vals, acc.n) if self.fmi3 else \
-            self._c_get(self._component, acc.c_refs, acc.n, acc.c_vals)
-        if status > 1:
-            self._fail("get", status)
-        return acc.view
-
-    def set_from(self, acc: _Accessor, values: np.ndarray) -> None:
-        """Write ``values`` to the accessor's variables."""
-        if self.phase not in _GET_SET_PHASES and self.phase is not Phase.SETUP:
-            self._require("set", Phase.SETUP, *_GET_SET_PHASES)
-        acc.view[:] = values
-        status = self._c_set(self._component, acc.c_refs, acc.n, acc.c_vals, acc.n) if self.fmi3 else \
-            self._c_set(self._component, acc.c_refs, acc.n, acc.c_vals)
-        if status > 1:
-            self._fail("set", status)
-
-    def _get(self, refs: np.ndarray) -> np.ndarray:
-        return self.get_into(self.accessor(refs)).copy()
-
-    def _set(self, refs: np.ndarray, values: np.ndarray) -> None:
-        self.set_from(self.accessor(refs), np.asarray(values, dtype=float))
 
     def _do_step(self, t: float, h: float) -> None:
         if self.fmi3:

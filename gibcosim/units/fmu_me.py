@@ -36,9 +36,24 @@ from typing import Any
 import numpy as np
 
 from gibcosim.errors import InvalidInputError, UnitError
-from gibcosim.units.base import _GET_SET_PHASES, Causality, Phase, Unit, Variability, Variable
-from gibcosim.units.fmu import _FMI2_LOGS, _LOG_LINES, _Accessor, _causality, _fmi2_callbacks, _status_name, \
-    inspect_fmu, sha256_file
+from gibcosim.units.base import (
+    Causality,
+    Phase,
+    Unit,
+    Variability,
+    Variable,
+)
+from gibcosim.units.fmu import (
+    _FMI2_LOGS,
+    _LOG_LINES,
+    RealAccess,
+    _Accessor,
+    _causality,
+    _fmi2_callbacks,
+    _status_name,
+    inspect_fmu,
+    sha256_file,
+)
 
 #: Relative slack when comparing times (a step end that misses an event by rounding).
 _TIME_EPS = 1e-12
@@ -46,7 +61,7 @@ _TIME_EPS = 1e-12
 SOLVERS = ("rk4", "cvode")
 
 
-class FmuModelExchangeUnit(Unit):
+class FmuModelExchangeUnit(RealAccess, Unit):
     """An FMI 2.0 or 3.0 Model Exchange FMU, integrated inside :meth:`do_step`.
 
     The constructor only reads the model description (no native code is loaded);
@@ -280,45 +295,6 @@ class FmuModelExchangeUnit(Unit):
             if status > 1:
                 self._fail(call, status)
             out[: self.nz] = self._z[: self.nz]
-
-    # ---- hot path: get/set -----------------------------------------------------------
-    def accessor(self, refs: np.ndarray) -> _Accessor:
-        """Return a preallocated accessor for ``refs`` (cached)."""
-        refs = np.asarray(refs, dtype=np.int64)
-        key = refs.tobytes()
-        acc = self._accessors.get(key)
-        if acc is None:
-            unknown = [int(r) for r in refs if int(r) not in self._by_vr]
-            if unknown:
-                raise UnitError(self.name, "get/set", f"unknown value reference(s) {unknown}", self.time)
-            acc = self._accessors[key] = _Accessor(refs, self._vr_type, self._real_type)
-        return acc
-
-    def get_into(self, acc: _Accessor) -> np.ndarray:
-        """Read the accessor's variables into its buffer and return the buffer view."""
-        if self.phase not in _GET_SET_PHASES:
-            self._require("get", *_GET_SET_PHASES)
-        status = self._c_get(self._component, acc.c_refs, acc.n, acc.c_vals, acc.n) if self.fmi3 else \
-            self._c_get(self._component, acc.c_refs, acc.n, acc.c_vals)
-        if status > 1:
-            self._fail("get", status)
-        return acc.view
-
-    def set_from(self, acc: _Accessor, values: np.ndarray) -> None:
-        """Write ``values`` to the accessor's variables."""
-        if self.phase not in _GET_SET_PHASES and self.phase is not Phase.SETUP:
-            self._require("set", Phase.SETUP, *_GET_SET_PHASES)
-        acc.view[:] = values
-        status = self._c_set(self._component, acc.c_refs, acc.n, acc.c_vals, acc.n) if self.fmi3 else \
-            self._c_set(self._component, acc.c_refs, acc.n, acc.c_vals)
-        if status > 1:
-            self._fail("set", status)
-
-    def _get(self, refs: np.ndarray) -> np.ndarray:
-        return self.get_into(self.accessor(refs)).copy()
-
-    def _set(self, refs: np.ndarray, values: np.ndarray) -> None:
-        self.set_from(self.accessor(refs), np.asarray(values, dtype=float))
 
     # ---- integration -------------------------------------------------------------------
     def _deriv(self, t: float, x: np.ndarray, out: np.ndarray) -> None:

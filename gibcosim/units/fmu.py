@@ -175,8 +175,40 @@ class RealAccess:
 
     Shared by the Co-Simulation and Model-Exchange adapters. The host class provides
     ``_component``, ``_c_get``, ``_c_set``, ``fmi3``, ``_by_vr``, ``_vr_type``,
-    ``_real_type``, ``_accessors``, ``phase``, ``_require`` and ``_fail``.
+    ``_real_type``, ``_accessors``, ``phase``, ``_require`` and ``_fail``; ``_fmu``,
+    ``_log`` and ``_tmpdir`` for releasing the instance.
     """
+
+    def _cleanup(self) -> None:
+        if self._tmpdir:
+            shutil.rmtree(self._tmpdir, ignore_errors=True)
+            self._tmpdir = None
+
+    def _terminate(self) -> None:
+        try:
+            if self._fmu is not None and self._component is not None:
+                try:
+                    if self.phase in (Phase.INITIALIZING, Phase.STEPPING):
+                        self._fmu.terminate()
+                except Exception:
+                    pass  # terminating after an error may fail again; freeing still must happen
+                try:
+                    self._fmu.freeInstance()
+                except Exception:
+                    pass
+        finally:
+            if _FMI2_LOGS.get(self.name) is self._log:
+                del _FMI2_LOGS[self.name]
+            self._fmu = None
+            self._component = None
+            self._cleanup()
+
+    def __del__(self) -> None:  # last resort: do not leak temp dirs
+        try:
+            self._cleanup()
+        except Exception:
+            pass
+
 
     def accessor(self, refs: np.ndarray) -> _Accessor:
         """Return a preallocated accessor for ``refs`` (cached)."""
@@ -292,11 +324,6 @@ class FmuUnit(RealAccess, Unit):
         self._component = self._fmu.component
         self._accessors: dict[bytes, _Accessor] = {}
 
-    def _cleanup(self) -> None:
-        if self._tmpdir:
-            shutil.rmtree(self._tmpdir, ignore_errors=True)
-            self._tmpdir = None
-
     # ---- description -------------------------------------------------------------
     def variables(self) -> Sequence[Variable]:
         return self._vars
@@ -394,27 +421,3 @@ class FmuUnit(RealAccess, Unit):
             self._checked("set_state", self._fmu.setFMUstate, st)
             self._fmu.freeFMUstate(st)
 
-    def _terminate(self) -> None:
-        try:
-            if self._fmu is not None and self._component is not None:
-                try:
-                    if self.phase in (Phase.INITIALIZING, Phase.STEPPING):
-                        self._fmu.terminate()
-                except Exception:
-                    pass  # terminating after an error may fail again; freeing still must happen
-                try:
-                    self._fmu.freeInstance()
-                except Exception:
-                    pass
-        finally:
-            if _FMI2_LOGS.get(self.name) is self._log:
-                del _FMI2_LOGS[self.name]
-            self._fmu = None
-            self._component = None
-            self._cleanup()
-
-    def __del__(self) -> None:  # last resort: do not leak temp dirs
-        try:
-            self._cleanup()
-        except Exception:
-            pass

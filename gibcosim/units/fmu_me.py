@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import ctypes
 import math
-import shutil
 import tempfile
 from collections import deque
 from collections.abc import Mapping, Sequence
@@ -242,12 +241,6 @@ class FmuModelExchangeUnit(RealAccess, Unit):
         self._z = np.ctypeslib.as_array(self._cz)
         self._z_prev = np.zeros(nz)
 
-    def _cleanup(self) -> None:
-        if self._tmpdir:
-            shutil.rmtree(self._tmpdir, ignore_errors=True)
-            self._tmpdir = None
-
-    # ---- life cycle hooks ----------------------------------------------------------
     def _setup(self, start_time: float, stop_time: float | None) -> None:
         self._start, self._stop = start_time, stop_time
         self._load()
@@ -474,27 +467,5 @@ class FmuModelExchangeUnit(RealAccess, Unit):
             self._solver.reset(self._t)
 
     def _terminate(self) -> None:
-        try:
-            if self._fmu is not None and self._component is not None:
-                try:
-                    if self.phase in (Phase.INITIALIZING, Phase.STEPPING):
-                        self._fmu.terminate()
-                except Exception:
-                    pass  # terminating after an error may fail again; freeing still must happen
-                try:
-                    self._fmu.freeInstance()
-                except Exception:
-                    pass
-        finally:
-            if _FMI2_LOGS.get(self.name) is self._log:
-                del _FMI2_LOGS[self.name]
-            self._solver = None
-            self._fmu = None
-            self._component = None
-            self._cleanup()
-
-    def __del__(self) -> None:  # last resort: do not leak temp dirs
-        try:
-            self._cleanup()
-        except Exception:
-            pass
+        self._solver = None
+        super()._terminate()

@@ -170,14 +170,67 @@ class _Accessor:
         self.view = np.ctypeslib.as_array(self.c_vals)
 
 
-class RealAccess:
-    """Real get/set through fmpy's raw ctypes functions with preallocated buffers.
+class FmuCommon:
+    """What the Co-Simulation and Model-Exchange adapters share.
 
-    Shared by the Co-Simulation and Model-Exchange adapters. The host class provides
-    ``_component``, ``_c_get``, ``_c_set``, ``fmi3``, ``_by_vr``, ``_vr_type``,
-    ``_real_type``, ``_accessors``, ``phase``, ``_require`` and ``_fail``; ``_fmu``,
-    ``_log`` and ``_tmpdir`` for releasing the instance.
+    Status checks and the FMU's log, the life-cycle hooks up to initialization, real
+    get/set through fmpy's raw ctypes functions with preallocated buffers, and release of
+    the instance. The host class (also a :class:`Unit`) provides ``_instantiate`` (setting ``_fmu``, ``_component``, ``_c_get``, ``_c_set``, ``_vr_type``,
+    ``_real_type``, ``_accessors``), ``fmi3``, ``_by_vr``, ``_log`` and ``_tmpdir``.
     """
+
+    def log_lines(self) -> list[str]:
+        """The FMU's last log messages (most recent last)."""
+        return list(self._log)
+
+    # ---- status handling ---------------------------------------------------------
+    def _fail(self, call: str, status: int | str) -> None:
+        self.phase = Phase.ERROR
+        log = " | ".join(self._log) if self._log else "the FMU logged nothing"
+        what = f"status {_status_name(status)}" if isinstance(status, int) else status
+        raise UnitError(self.name, call, f"{what}; FMU log: {log}", self.time)
+
+    def _checked(self, call: str, fn, *args):
+        from fmpy.fmi1 import FMICallException
+
+        try:
+            return fn(*args)
+        except FMICallException as exc:
+            self._fail(call, exc.status)
+
+    def _logger(self, *args) -> None:
+        # FMI 2: (env, instance, status, category, message); FMI 3: (env, status, category, message)
+        status, category, message = args[-3], args[-2], args[-1]
+        text = message.decode("utf-8", "replace") if isinstance(message, bytes) else str(message)
+        cat = category.decode("utf-8", "replace") if isinstance(category, bytes) else str(category)
+        self._log.append(f"[{_status_name(int(status))}] {cat}: {text}".strip())
+
+    def _load(self) -> None:
+        """Extract the archive and instantiate the FMU (native code is loaded here)."""
+        import fmpy
+
+        try:
+            self._tmpdir = tempfile.mkdtemp(prefix=f"gibcosim-{self.name}-")
+            fmpy.extract(str(self.path), self._tmpdir)
+            self._instantiate()
+        except Exception as exc:
+            self._cleanup()
+            raise InvalidInputError(f"{self.path}: cannot load the FMU binary ({type(exc).__name__}: {exc})") from None
+
+    def _setup(self, start_time: float, stop_time: float | None) -> None:
+        self._start, self._stop = start_time, stop_time
+        self._load()
+        if not self.fmi3:
+            self._checked("setup", self._fmu.setupExperiment, None, start_time, stop_time)
+
+    def _enter_initialization(self) -> None:
+        if self.fmi3:
+            self._checked("enter_initialization", self._fmu.enterInitializationMode, None, self._start, self._stop)
+        else:
+            self._checked("enter_initialization", self._fmu.enterInitializationMode)
+
+    def _exit_initialization(self) -> None:
+        self._checked("exit_initialization", self._fmu.exitInitializationMode)
 
     def _cleanup(self) -> None:
         if self._tmpdir:
@@ -249,7 +302,7 @@ class RealAccess:
         self.set_from(self.accessor(refs), np.asarray(values, dtype=float))
 
 
-class FmuUnit(RealAccess, Unit):
+class FmuUnit(FmuCommon, Unit):
     """An FMI 2.0 or 3.0 Co-Simulation FMU (through fmpy).
 
     Parameters
@@ -291,13 +344,6 @@ class FmuUnit(RealAccess, Unit):
         self._component = None
 
     # ---- loading -----------------------------------------------------------------
-    def _logger(self, *args) -> None:
-        # FMI 2: (env, instance, status, category, message); FMI 3: (env, status, category, message)
-        status, category, message = args[-3], args[-2], args[-1]
-        text = message.decode("utf-8", "replace") if isinstance(message, bytes) else str(message)
-        cat = category.decode("utf-8", "replace") if isinstance(category, bytes) else str(category)
-        self._log.append(f"[{_status_name(int(status))}] {cat}: {text}".strip())
-
     def _instantiate(self) -> None:
         md = self.md
         if self.fmi3:
@@ -345,52 +391,7 @@ class FmuUnit(RealAccess, Unit):
         return {"type": "fmu", "path": str(self.path), "sha256": self.sha256, "guid": self.md.guid,
                 "fmi_version": self.md.fmiVersion, "generation_tool": self.md.generationTool}
 
-    def log_lines(self) -> list[str]:
-        """The FMU's last log messages (most recent last)."""
-        return list(self._log)
-
-    # ---- status handling ---------------------------------------------------------
-    def _fail(self, call: str, status: int) -> None:
-        self.phase = Phase.ERROR
-        log = " | ".join(self._log) if self._log else "the FMU logged nothing"
-        raise UnitError(self.name, call, f"status {_status_name(status)}; FMU log: {log}", self.time)
-
-    def _checked(self, call: str, fn, *args):
-        from fmpy.fmi1 import FMICallException
-
-        try:
-            return fn(*args)
-        except FMICallException as exc:
-            self._fail(call, exc.status)
-
     # ---- hooks -------------------------------------------------------------------
-    def _load(self) -> None:
-        """Extract the archive and instantiate the FMU (native code is loaded here)."""
-        import fmpy
-
-        try:
-            self._tmpdir = tempfile.mkdtemp(prefix=f"gibcosim-{self.name}-")
-            fmpy.extract(str(self.path), self._tmpdir)
-            self._instantiate()
-        except Exception as exc:
-            self._cleanup()
-            raise InvalidInputError(f"{self.path}: cannot load the FMU binary ({type(exc).__name__}: {exc})") from None
-
-    def _setup(self, start_time: float, stop_time: float | None) -> None:
-        self._start, self._stop = start_time, stop_time
-        self._load()
-        if not self.fmi3:
-            self._checked("setup", self._fmu.setupExperiment, None, start_time, stop_time)
-
-    def _enter_initialization(self) -> None:
-        if self.fmi3:
-            self._checked("enter_initialization", self._fmu.enterInitializationMode, None, self._start, self._stop)
-        else:
-            self._checked("enter_initialization", self._fmu.enterInitializationMode)
-
-    def _exit_initialization(self) -> None:
-        self._checked("exit_initialization", self._fmu.exitInitializationMode)
-
     def _do_step(self, t: float, h: float) -> None:
         if self.fmi3:
             status = self._c_step(self._component, t, h, True, ctypes.byref(self._b_event),

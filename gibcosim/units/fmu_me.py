@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import ctypes
 import math
-import tempfile
 from collections import deque
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -37,7 +36,6 @@ import numpy as np
 from gibcosim.errors import InvalidInputError, UnitError
 from gibcosim.units.base import (
     Causality,
-    Phase,
     Unit,
     Variability,
     Variable,
@@ -45,11 +43,10 @@ from gibcosim.units.base import (
 from gibcosim.units.fmu import (
     _FMI2_LOGS,
     _LOG_LINES,
-    RealAccess,
+    FmuCommon,
     _Accessor,
     _causality,
     _fmi2_callbacks,
-    _status_name,
     inspect_fmu,
     sha256_file,
 )
@@ -60,7 +57,7 @@ _TIME_EPS = 1e-12
 SOLVERS = ("rk4", "cvode")
 
 
-class FmuModelExchangeUnit(RealAccess, Unit):
+class FmuModelExchangeUnit(FmuCommon, Unit):
     """An FMI 2.0 or 3.0 Model Exchange FMU, integrated inside :meth:`do_step`.
 
     The constructor only reads the model description (no native code is loaded);
@@ -158,44 +155,7 @@ class FmuModelExchangeUnit(RealAccess, Unit):
                 "guid": self.md.guid, "fmi_version": self.md.fmiVersion, "generation_tool": self.md.generationTool,
                 "solver": self.solver, "max_step": self.max_step}
 
-    def log_lines(self) -> list[str]:
-        """The FMU's last log messages (most recent last)."""
-        return list(self._log)
-
-    # ---- status handling ---------------------------------------------------------
-    def _fail(self, call: str, status: int | str) -> None:
-        self.phase = Phase.ERROR
-        log = " | ".join(self._log) if self._log else "the FMU logged nothing"
-        what = f"status {_status_name(status)}" if isinstance(status, int) else status
-        raise UnitError(self.name, call, f"{what}; FMU log: {log}", self.time)
-
-    def _checked(self, call: str, fn, *args):
-        from fmpy.fmi1 import FMICallException
-
-        try:
-            return fn(*args)
-        except FMICallException as exc:
-            self._fail(call, exc.status)
-
-    def _logger(self, *args) -> None:
-        # FMI 3: (env, status, category, message)
-        status, category, message = args[-3], args[-2], args[-1]
-        text = message.decode("utf-8", "replace") if isinstance(message, bytes) else str(message)
-        cat = category.decode("utf-8", "replace") if isinstance(category, bytes) else str(category)
-        self._log.append(f"[{_status_name(int(status))}] {cat}: {text}".strip())
-
     # ---- loading -----------------------------------------------------------------
-    def _load(self) -> None:
-        import fmpy
-
-        try:
-            self._tmpdir = tempfile.mkdtemp(prefix=f"gibcosim-{self.name}-")
-            fmpy.extract(str(self.path), self._tmpdir)
-            self._instantiate()
-        except Exception as exc:
-            self._cleanup()
-            raise InvalidInputError(f"{self.path}: cannot load the FMU binary ({type(exc).__name__}: {exc})") from None
-
     def _instantiate(self) -> None:
         md = self.md
         ident = md.modelExchange.modelIdentifier
@@ -241,21 +201,9 @@ class FmuModelExchangeUnit(RealAccess, Unit):
         self._z = np.ctypeslib.as_array(self._cz)
         self._z_prev = np.zeros(nz)
 
-    def _setup(self, start_time: float, stop_time: float | None) -> None:
-        self._start, self._stop = start_time, stop_time
-        self._load()
-        if not self.fmi3:
-            self._checked("setup", self._fmu.setupExperiment, None, start_time, stop_time)
-
-    def _enter_initialization(self) -> None:
-        if self.fmi3:
-            self._checked("enter_initialization", self._fmu.enterInitializationMode, None, self._start, self._stop)
-        else:
-            self._checked("enter_initialization", self._fmu.enterInitializationMode)
-
     def _exit_initialization(self) -> None:
         # Both FMI versions are in event mode after exitInitializationMode.
-        self._checked("exit_initialization", self._fmu.exitInitializationMode)
+        super()._exit_initialization()
         self._t = float(self._start)
         self._event_iteration("exit_initialization")
         self._checked("exit_initialization", self._fmu.enterContinuousTimeMode)

@@ -17,36 +17,7 @@ from gibcosim.capability import capability_polar, max_force, run_capability
 from gibcosim.errors import UnitConfigError
 from gibcosim.thrusters import LayoutError, default_layout, layout_from_dict
 from gibcosim.units.allocation_unit import AllocationUnit
-
-# a custom layout with azimuths (the default has none): full rotation and a 0..90 deg sector
-AZI_LAYOUT = {
-    "name": "test azimuths",
-    "thrusters": [
-        {"name": "tun", "type": "tunnel", "position": [30, 0], "max_thrust": "100 kN",
-         "rate_limit": "1000 kN/s", "time_constant": 0.5},
-        {"name": "az1", "type": "azimuth", "position": [-30, 5], "max_thrust": "200 kN",
-         "rate_limit": "1000 kN/s", "time_constant": 0.5, "slew_rate_deg": 10},
-        {"name": "az2", "type": "azimuth", "position": [-30, -5], "max_thrust": "200 kN",
-         "rate_limit": "1000 kN/s", "time_constant": 0.5, "angle_min": "0 deg",
-         "angle_max_deg": 90, "slew_rate": "20 deg/s"},
-    ],
-}
-
-
-def started(unit, t0: float = 0.0):
-    """Bring a unit to the stepping phase."""
-    unit.setup(t0, None)
-    unit.enter_initialization()
-    unit.exit_initialization()
-    return unit
-
-
-def getv(unit, *names: str) -> np.ndarray:
-    return unit.get(np.array([unit.index[n] for n in names]))
-
-
-def setv(unit, **values: float) -> None:
-    unit.set(np.array([unit.index[n] for n in values]), np.array(list(values.values()), dtype=float))
+from unit_helpers import AZI_LAYOUT, getv, setv, started
 
 SEED = 20240607
 LAYOUT = default_layout()

@@ -109,12 +109,10 @@ def test_truncated_fmu(tmp_path, capsys, built_fmus):
 
 
 def test_algebraic_loop(tmp_path, capsys, built_fmus):
-    extra = ("  - {from: controller.tau_X, to: loop.u}\n  - {from: loop.y, to: controller.x_d}\n")
+    # two PIDs whose forces feed each other's inputs directly: a cycle of direct feedthrough
+    extra = "  - {from: controller.tau_X, to: loop.x}\n  - {from: loop.tau_X, to: controller.x_d}\n"
     path = scenario(tmp_path, extra=extra,
                     replace=("controller: {type: pid}", "controller: {type: pid}\n  loop: {type: pid}"))
-    # pid has no 'u'/'y': use a valid loop instead: controller.tau_X -> other.x, other.tau_X -> controller.x_d
-    text = path.read_text().replace("to: loop.u", "to: loop.x").replace("from: loop.y", "from: loop.tau_X")
-    path.write_text(text)
     code, err = run_cli(["validate", str(path)], capsys)
     assert code == 2
     assert "algebraic loop" in err and "controller.tau_X -> loop.x" in err and "loop.tau_X -> controller.x_d" in err
@@ -173,14 +171,5 @@ def test_run_variable_disturbance_fresh_and_byte_identical(tmp_path, built_fmus)
 def test_debug_shows_traceback(tmp_path, capsys):
     path = tmp_path / "s.yaml"
     path.write_text("name: t\n")
-    with pytest.raises(SystemExit) if False else _noop():
-        code, err = run_cli(["--debug", "validate", str(path)], capsys)
+    code, err = run_cli(["--debug", "validate", str(path)], capsys)
     assert code == 2 and "Traceback" in err
-
-
-class _noop:
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *a):
-        return False

@@ -150,10 +150,12 @@ class Approximator(ABC):
     n_inputs: int = 9
 
     @abstractmethod
-    def evaluate(self, Z: np.ndarray) -> np.ndarray:
+    def evaluate(self, Z: np.ndarray, z2: np.ndarray) -> np.ndarray:
         """Return the output Θ̂ᵀS(Z), shape (3,) (N, N, N·m).
 
-        May return an internal buffer, valid until the next call.
+        ``z2`` is the current z₂ (an approximator may use it as an input, e.g. fuzzy
+        premises on z₂; the RBF network ignores it). May return an internal buffer,
+        valid until the next call.
         """
 
     @abstractmethod
@@ -227,6 +229,9 @@ class BacksteppingController(NativeUnit):
         Mass matrix used only for the V₂ₐ diagnostic. Default eq. 41.
     nn : bool, optional
         Use the approximator (True) or plain nominal backstepping (False). Default True.
+    extra_outputs : sequence of VarSpec, optional
+        Outputs a subclass adds after the shared ones (declared with direct feedthrough
+        from every measurement and set-point); the subclass writes them.
 
     Raises
     ------
@@ -236,7 +241,7 @@ class BacksteppingController(NativeUnit):
 
     def __init__(self, name: str, approximator: Approximator | None, *,
                  K1: Any = PAPER_K1, K2: Any = PAPER_K2, M_nominal: Any = M_PAPER,
-                 nn: Any = True) -> None:
+                 nn: Any = True, extra_outputs: tuple[VarSpec, ...] = ()) -> None:
         self.K1 = vector(name, "K1", K1, positive=True)
         self.K2 = vector(name, "K2", K2)
         if np.any(self.K2 <= 0.5):
@@ -249,8 +254,9 @@ class BacksteppingController(NativeUnit):
             raise ParameterError(name, "nn", "nn is true but no approximator was configured")
         self.approximator = approximator if nn else None
         extra = tuple(VarSpec(n, Causality.OUTPUT, u, description=d) for n, u, d in DIAGNOSTICS + NORMS)
+        extra += tuple(extra_outputs)
         inputs = [n for n, _ in MEASUREMENTS + SETPOINTS]
-        direct = [n for n, _ in FORCES] + [n for n, _, _ in DIAGNOSTICS]
+        direct = [n for n, _ in FORCES] + [n for n, _, _ in DIAGNOSTICS] + [v.name for v in extra_outputs]
         super().__init__(name, dp_controller_specs(extra), feedthrough={n: inputs for n in direct})
         self._in = np.array([self.index[n] for n in inputs])
         # Outputs are declared contiguously: tau, diagnostics, then the norms.
@@ -286,7 +292,7 @@ class BacksteppingController(NativeUnit):
 
     def compute_outputs(self, t: float) -> None:
         self._law()
-        nn = self._zero3 if self.approximator is None else self.approximator.evaluate(self._Z)
+        nn = self._zero3 if self.approximator is None else self.approximator.evaluate(self._Z, self._z2)
         z1x, z1y, z1p = self._z1
         c, s = self._c, self._s
         z2 = self._z2

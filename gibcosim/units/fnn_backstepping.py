@@ -47,7 +47,7 @@ from gibcosim.units.backstepping import (
     base_parameters,
     sigma_mod_coefficients,
 )
-from gibcosim.units.base import Causality, NativeUnit, VarSpec
+from gibcosim.units.base import Causality, VarSpec
 from gibcosim.units.config import ParameterError, check_keys, choice, number, vector
 
 #: DOF names, body-frame velocity names and output names, in order surge, sway, yaw.
@@ -316,11 +316,6 @@ class AnfisApproximator(Approximator):
         γᵢ (Γᵢ = γᵢI) and σᵢ, ≥ 0.
     integrator : {"exact", "euler"}
         Rule for one step of the adaptation law.
-
-    Notes
-    -----
-    :meth:`Approximator.evaluate` receives Z = [η, ν, α̇₁] only, but the premises use
-    z₂; the controller hands z₂ over with :meth:`set_z2` before every evaluation.
     """
 
     def __init__(self, networks: Sequence[Anfis], scales: Mapping[str, np.ndarray],
@@ -338,10 +333,6 @@ class AnfisApproximator(Approximator):
         self._y = np.zeros(3)
         self._coef: tuple[float, np.ndarray, np.ndarray] | None = None
 
-    def set_z2(self, z2: np.ndarray) -> None:
-        """Set z₂ for the next :meth:`evaluate` (premise input)."""
-        self._z2[:] = z2
-
     def _regressors(self, Z: np.ndarray) -> None:
         key = Z.tolist() + self._z2.tolist()
         if key == self._key:  # φ depends on (Z, z₂) only: reuse it within a step
@@ -352,8 +343,9 @@ class AnfisApproximator(Approximator):
             self._phi[i] = net.regressor(x[0])
         self._key = key
 
-    def evaluate(self, Z: np.ndarray) -> np.ndarray:
-        """Return F̂ = [φ₁ᵀθ̂₁, φ₂ᵀθ̂₂, φ₃ᵀθ̂₃] (internal buffer)."""
+    def evaluate(self, Z: np.ndarray, z2: np.ndarray) -> np.ndarray:
+        """Return F̂ = [φ₁ᵀθ̂₁, φ₂ᵀθ̂₂, φ₃ᵀθ̂₃] (internal buffer); z₂ is a premise input."""
+        self._z2[:] = z2
         self._regressors(Z)
         for i in range(3):
             self._y[i] = float(self._phi[i] @ self.theta[i])
@@ -361,7 +353,7 @@ class AnfisApproximator(Approximator):
 
     def adapt(self, Z: np.ndarray, z2: np.ndarray, h: float) -> None:
         """One step θ̂ᵢ ← dᵢθ̂ᵢ + gᵢ z₂,ᵢ φᵢ of θ̂̇ᵢ = −γᵢ(φᵢz₂,ᵢ + σᵢθ̂ᵢ)."""
-        self.set_z2(z2)
+        self._z2[:] = z2
         self._regressors(Z)
         if self._coef is None or self._coef[0] != h:
             d, g = sigma_mod_coefficients(self.gamma, self.sigma, h, -1.0, self.integrator)
@@ -499,32 +491,11 @@ class FNNBackstepping(BacksteppingController):
         base = base_parameters(params)
         base.setdefault("K1", TUNED_K1)
         base.setdefault("K2", TUNED_K2)
-        super().__init__(name, approximator, **base)
-        self._add_outputs(name)
-
-    def _add_outputs(self, name: str) -> None:
-        """Re-declare the variables with the firing-strength outputs appended.
-
-        BacksteppingController fixes its variable list; appending keeps every value
-        reference the base class cached (_in, _o0, _o1, _n0) valid.
-        """
-        base_vars = list(self.variables())
-        specs = [VarSpec(v.name, v.causality, v.unit, v.start, v.description) for v in base_vars]
-        specs += [VarSpec(n, Causality.OUTPUT, u, description=d) for n, u, d in FIRE_OUTPUTS + RULE_OUTPUTS]
-        inputs = [v.name for v in base_vars if v.causality is Causality.INPUT]
-        ft = {k: v for k, v in self.feedthrough().items() if v}
-        ft.update({n: inputs for n, _, _ in FIRE_OUTPUTS + RULE_OUTPUTS})
-        NativeUnit.__init__(self, name, specs, feedthrough=ft)
-        if any(self.index[v.name] != v.vr for v in base_vars):  # a changed base layout
-            raise InvalidInputError(f"unit '{name}': base controller variable layout changed")
+        super().__init__(name, approximator, **base,
+                         extra_outputs=tuple(VarSpec(n, Causality.OUTPUT, u, description=d)
+                                             for n, u, d in FIRE_OUTPUTS + RULE_OUTPUTS))
         self._f0 = self.index[FIRE_OUTPUTS[0][0]]
         self._r0 = self.index[RULE_OUTPUTS[0][0]]
-
-    # z₂ is a premise input but Approximator.evaluate(Z) does not receive it
-    def _law(self) -> None:
-        super()._law()
-        if self.approximator is not None:
-            self.approximator.set_z2(self._z2)
 
     def compute_outputs(self, t: float) -> None:
         super().compute_outputs(t)

@@ -101,8 +101,8 @@ class RbfApproximator(Approximator):
                 g.evaluate(Z)
             self._key = key
 
-    def evaluate(self, Z: np.ndarray) -> np.ndarray:
-        """Return Θ̂ᵀS(Z), shape (3,) (internal buffer)."""
+    def evaluate(self, Z: np.ndarray, z2: np.ndarray | None = None) -> np.ndarray:
+        """Return Θ̂ᵀS(Z), shape (3,) (internal buffer); the basis does not use ``z2``."""
         self._basis(Z)
         if self.shared:
             np.dot(self.theta, self.grids[0].phi, out=self._y)

@@ -12,7 +12,8 @@ Reported, µs per call (best of ``--repeats`` runs of ``--calls`` calls):
 * ``unit step`` -- ``set`` 3 inputs, ``get`` every output, ``do_step``: what the master
   pays per macro step,
 
-and each plugin's largest deviation from an exact reference of the same QP (bounded
+the NN controller's step (l = 3⁹, same public API, same run) as the yardstick the
+allocation must not dominate, and each plugin's largest deviation from an exact reference of the same QP (bounded
 least squares by ``scipy.optimize.lsq_linear(method="bvls")``), in thrust normalised
 by its limit.
 
@@ -87,6 +88,29 @@ def unit_step_us(method: str, taus: np.ndarray, calls: int, repeats: int, **para
     return best_us(step, calls, repeats)
 
 
+def nn_step_us(calls: int, repeats: int) -> float:
+    """One RBF-NN backstepping step (3⁹ grid): set η, ν, get every output, do_step."""
+    from gibcosim.units.nn_backstepping import NNBackstepping
+
+    unit = NNBackstepping("nn", seed=SEED)
+    unit.setup(0.0, None)
+    unit.enter_initialization()
+    unit.exit_initialization()
+    in_refs = np.array([unit.index[n] for n in ("x", "y", "psi", "u", "v", "r")])
+    out_refs = np.array([v.vr for v in unit.variables() if v.causality is Causality.OUTPUT])
+    rng = np.random.default_rng(SEED)
+    states = rng.normal(0.0, [5.0, 5.0, 0.1, 0.2, 0.2, 0.005], size=(200, 6))
+    clock = [0]
+
+    def step(k: int) -> None:
+        unit.set(in_refs, states[k % 200])
+        unit.get(out_refs)
+        unit.do_step(clock[0] * H, H)
+        clock[0] += 1
+
+    return best_us(step, calls, repeats)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--calls", type=int, default=3000)
@@ -127,6 +151,10 @@ def main() -> None:
     print(f"{'method':<12} {'raw solve':>10} {'solve_extended':>15} {'unit step':>10} {'max |Δû| vs BVLS':>18}")
     for name, raw_us, hot_us, unit_us, err in rows:
         print(f"{name:<12} {raw_us:>10.2f} {hot_us:>15.2f} {unit_us:>10.2f} {err:>18.1e}")
+    nn = nn_step_us(max(args.calls // 10, 100), args.repeats)
+    qp_unit = next(r[3] for r in rows if r[0] == "qp/daqp") if any(r[0] == "qp/daqp" for r in rows) else float("nan")
+    print(f"\nNN controller step (3^9 grid), same run: {nn:.1f} µs; "
+          f"QP allocation unit step / NN step = {qp_unit / nn:.3f}")
 
 
 if __name__ == "__main__":

@@ -467,6 +467,11 @@ def _make_unit(spec: UnitSpec, seed: int, ld: _Loader) -> Unit:
     except KeyError as exc:
         raise ld.error(f"{up}.type", exc.args[0]) from None
     params = dict(spec.parameters)
+    # file-valued parameters are relative to the scenario file, like fmu: paths
+    for key in getattr(cls, "PATH_PARAMETERS", ()):
+        value = params.get(key)
+        if isinstance(value, str) and not Path(value).is_absolute():
+            params[key] = str((ld.path.parent / value).resolve())
     if getattr(cls, "SEEDED", False) and "seed" not in params:
         params["seed"] = _seed_for(seed, spec.name)
     try:

@@ -81,6 +81,9 @@ class AllocationUnit(NativeUnit):
         Sides of the azimuth thrust-disk polygon; default 16.
     """
 
+    #: Parameters holding a file path (resolved against the scenario file).
+    PATH_PARAMETERS = ("layout",)
+
     def __init__(self, name: str, **params: Any) -> None:
         check_keys(name, params, _PARAMS)
         self.layout = load_unit_layout(name, params.get("layout"))

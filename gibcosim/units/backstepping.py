@@ -24,17 +24,13 @@ and ż₁ = η̇ = Rν, hence
 
     α̇₁ = −ṘᵀK₁z₁ − RᵀK₁ż₁ = r S RᵀK₁z₁ − RᵀK₁Rν.
 
-Saturation (``saturation_aux: K_e``, 1/s per DOF): the unit gets inputs ``tau_*_act``
-(the force the thrusters deliver) and runs the auxiliary system
-
-    ė = −K_e e + M_nominal⁻¹ (τ_act − τ),
-
-the part of the velocity error that the force deficit Δτ = τ_act − τ causes (the
-error-augmentation / "compensated tracking error" idea of the DP-with-saturation
-literature, e.g. Chen, Ge & Ren 2011; Farrell et al. 2009). The adaptation then learns
-from z̄₂ = z₂ − e instead of z₂: while the thrusters saturate, the error they cannot
-remove is not integrated into θ̂, so the weights do not wind up. With no deficit e → 0
-and the law is the unprotected one. e is integrated exactly over a step (inputs held).
+Saturation (``anti_windup: true``): the unit gets inputs ``tau_*_act``, the force the
+thrusters can deliver for the current command (connect the allocation's
+``tau_*_alloc``). While a DOF is saturated (:func:`~gibcosim.units.pid.saturated_dofs`)
+its adaptation is frozen — the φz₂ term is dropped, the σ-leak continues — so the error
+the thrusters cannot remove is not integrated into θ̂ (conditional integration, as for
+the PID). An auxiliary system ė = −K_e e + M⁻¹(τ_act − τ) with learning on z₂ − e was
+tried first; in ``fnn_thrust_saturating`` it diverged (docs/thrusters_allocation.md).
 
 Diagnostic V₂ₐ output: V₁ + ½ z₂ᵀ M_nominal z₂ with V₁ = ½ z₁ᵀz₁. The weight-error
 part ½ Σ θ̃ᵢᵀΓᵢ⁻¹θ̃ᵢ of eq. 28 needs the unknown ideal weights θ* and is not included;
@@ -53,7 +49,8 @@ import numpy as np
 from gibcosim.frames import wrap_angle
 from gibcosim.units.base import Causality, NativeUnit, VarSpec
 from gibcosim.units.config import ParameterError, vector
-from gibcosim.units.pid import DELIVERED, FORCES, MEASUREMENTS, SETPOINTS, delivered_force_specs, dp_controller_specs
+from gibcosim.units.pid import (DELIVERED, FORCES, MEASUREMENTS, SETPOINTS, delivered_force_specs, dp_controller_specs,
+                                saturated_dofs)
 
 #: Mass matrix of eq. 41 (diagonal), kg, kg, kg·m².
 M_PAPER = (5.3122e6, 8.2831e6, 3.7454e9)
@@ -64,7 +61,7 @@ PAPER_K1 = (0.037, 0.063, 0.832)
 PAPER_K2 = (5.0e4, 6.0e4, 5.4e4)
 
 #: Parameters every backstepping controller accepts.
-BASE_KEYS = ("K1", "K2", "M_nominal", "nn", "saturation_aux")
+BASE_KEYS = ("K1", "K2", "M_nominal", "nn", "anti_windup")
 
 
 def alpha1(psi: float, z1: np.ndarray, K1: np.ndarray) -> np.ndarray:
@@ -241,9 +238,9 @@ class BacksteppingController(NativeUnit):
         Mass matrix used only for the V₂ₐ diagnostic. Default eq. 41.
     nn : bool, optional
         Use the approximator (True) or plain nominal backstepping (False). Default True.
-    saturation_aux : float or sequence of 3, optional
-        K_e (1/s, > 0) of the auxiliary saturation system (module docstring); adds the
-        inputs ``tau_*_act`` and the outputs ``aux_u, aux_v, aux_r``. Default: off.
+    anti_windup : bool, optional
+        Freeze the adaptation of saturated DOFs (module docstring); adds the inputs
+        ``tau_*_act``. Default false.
     extra_outputs : sequence of VarSpec, optional
         Outputs a subclass adds after the shared ones (declared with direct feedthrough
         from every measurement and set-point); the subclass writes them.
@@ -256,7 +253,7 @@ class BacksteppingController(NativeUnit):
 
     def __init__(self, name: str, approximator: Approximator | None, *,
                  K1: Any = PAPER_K1, K2: Any = PAPER_K2, M_nominal: Any = M_PAPER,
-                 nn: Any = True, saturation_aux: Any = None,
+                 nn: Any = True, anti_windup: Any = False,
                  extra_outputs: tuple[VarSpec, ...] = ()) -> None:
         self.K1 = vector(name, "K1", K1, positive=True)
         self.K2 = vector(name, "K2", K2)
@@ -271,20 +268,16 @@ class BacksteppingController(NativeUnit):
         self.approximator = approximator if nn else None
         extra = tuple(VarSpec(n, Causality.OUTPUT, u, description=d) for n, u, d in DIAGNOSTICS + NORMS)
         extra += tuple(extra_outputs)
-        self.K_e = None if saturation_aux is None else vector(name, "saturation_aux", saturation_aux, positive=True)
-        aux = () if self.K_e is None else tuple(
-            VarSpec(f"aux_{c}", Causality.OUTPUT, u, description="auxiliary saturation state e")
-            for c, u in (("u", "m/s"), ("v", "m/s"), ("r", "rad/s")))
+        if not isinstance(anti_windup, bool):
+            raise ParameterError(name, "anti_windup", f"expected true or false, found {anti_windup!r}")
+        self.anti_windup = anti_windup
         inputs = [n for n, _ in MEASUREMENTS + SETPOINTS]
         direct = [n for n, _ in FORCES] + [n for n, _, _ in DIAGNOSTICS] + [v.name for v in extra_outputs]
-        specs = dp_controller_specs(extra + aux) + (delivered_force_specs() if self.K_e is not None else [])
+        specs = dp_controller_specs(extra) + (delivered_force_specs() if anti_windup else [])
         super().__init__(name, specs, feedthrough={n: inputs for n in direct})
-        self._aux = np.zeros(3)
-        if self.K_e is not None:
+        if anti_windup:
             self._act = np.array([self.index[n] for n, _ in DELIVERED])
             self._tau = np.array([self.index[n] for n, _ in FORCES])
-            self._aux_out = self.index["aux_u"]
-            self._M_inv = np.linalg.inv(self.M_nominal)
         self._in = np.array([self.index[n] for n in inputs])
         # Outputs are declared contiguously: tau, diagnostics, then the norms.
         self._o0 = self.index[FORCES[0][0]]
@@ -346,16 +339,13 @@ class BacksteppingController(NativeUnit):
     def advance(self, t: float, h: float) -> None:
         if self.approximator is None:
             return
-        if self.K_e is None:
+        if not self.anti_windup:
             self._law()  # Z, z₂ at t with the held inputs (the basis is cached if unchanged)
             self.approximator.adapt(self._Z, self._z2, h)
         else:
             self.compute_outputs(t)  # τ at t, and Z, z₂
-            deficit = self._M_inv @ (self.values[self._act] - self.values[self._tau])
-            self.approximator.adapt(self._Z, self._z2 - self._aux, h)
-            decay = np.exp(-self.K_e * h)
-            self._aux = decay * self._aux + (1.0 - decay) / self.K_e * deficit
-            self.values[self._aux_out:self._aux_out + 3] = self._aux
+            hold = saturated_dofs(self.values[self._tau].tolist(), self.values[self._act].tolist())
+            self.approximator.adapt(self._Z, np.where(hold, 0.0, self._z2), h)
         self._write_norms()
 
     def save_extra(self) -> Any:
@@ -364,8 +354,6 @@ class BacksteppingController(NativeUnit):
     def restore_extra(self, extra: Any) -> None:
         if self.approximator is not None:
             self.approximator.set_state(extra)
-        if self.K_e is not None:  # e lives in its outputs, which the saved values hold
-            self._aux = self.values[self._aux_out:self._aux_out + 3].copy()
 
     def provenance(self) -> dict[str, Any]:
         return {"type": type(self).__name__, "native": True, "nn": self.use_nn,

@@ -433,6 +433,8 @@ class FNNBackstepping(BacksteppingController):
     """
 
     SEEDED = True
+    #: Parameters holding a file path (resolved against the scenario file).
+    PATH_PARAMETERS = ("warm_start",)
 
     def __init__(self, name: str, **params: Any) -> None:
         check_keys(name, params, BASE_KEYS + FNN_KEYS)

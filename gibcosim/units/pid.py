@@ -12,24 +12,27 @@ Control law, error η̃ = η_d − η (earth frame, heading error wrapped to [�
 Discretisation (sampled-data, macro step h): τ_k = Kp e_k + Ki I_k + Kd ė_k with
 I_{k+1} = I_k + h e_k (forward Euler). τ has direct feedthrough from every input.
 
-Anti-windup (``anti_windup: T_t``, tracking time constant in s): the unit gets inputs
-``tau_X_act, tau_Y_act, tau_N_act`` (the force the thrusters actually deliver) and the
-integral follows the back-calculation law İ = e + (τ_act − τ)/(Ki·T_t), so while the
-thrusters saturate the integral term Ki·I is pulled towards what can be delivered
-instead of growing (Åström & Hägglund). τ has no direct feedthrough from τ_act (it only
-enters the integral), so the loop through the allocation is not algebraic.
+Anti-windup (``anti_windup: true``): the unit gets inputs ``tau_X_act, tau_Y_act,
+tau_N_act``, the force the thrusters can deliver for the current command (connect the
+allocation's ``tau_*_alloc``), and integrates by *conditional integration*: the integral
+of a DOF is held while that DOF is saturated (:func:`saturated_dofs`). Back-calculation
+was tried first and rejected: with these gains the proportional term alone saturates the
+thrusters, so back-calculation drives the integral to cancel it and the vessel then
+stops ≈13 m short (``pid_thrust_saturating``, docs/thrusters_allocation.md). τ has no
+direct feedthrough from τ_act, so the loop through the allocation is not algebraic.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
 from gibcosim.frames import wrap_angle
 from gibcosim.units.base import Causality, NativeUnit, VarSpec
-from gibcosim.units.config import check_keys, choice, vector
+from gibcosim.units.config import ParameterError, check_keys, choice, vector
 
 #: Gains of eq. 42.
 PAPER_GAINS = {
@@ -45,10 +48,22 @@ FORCES = (("tau_X", "N"), ("tau_Y", "N"), ("tau_N", "N.m"))
 DELIVERED = (("tau_X_act", "N"), ("tau_Y_act", "N"), ("tau_N_act", "N.m"))
 
 
+#: A DOF counts as saturated when the achievable force falls short of the command by more
+#: than this fraction of the command plus :data:`SATURATION_FLOOR` (the QP's slack on an
+#: unsaturated demand is ~1e-8 relative, so both are far above numerical noise).
+SATURATION_TOLERANCE = 0.01
+SATURATION_FLOOR = (1.0, 1.0, 1.0)
+
+
 def delivered_force_specs() -> list[VarSpec]:
-    """Inputs τ_act (delivered force, body frame) that saturation-aware controllers declare."""
-    return [VarSpec(n, Causality.INPUT, u, description="delivered generalized force, body frame")
+    """Inputs τ_act (achievable force, body frame) that saturation-aware controllers declare."""
+    return [VarSpec(n, Causality.INPUT, u, start=0.0, description="achievable generalized force, body frame")
             for n, u in DELIVERED]
+
+
+def saturated_dofs(tau: Sequence[float], tau_act: Sequence[float]) -> list[bool]:
+    """Per DOF: is the achievable force short of the command (the thrusters saturate)?"""
+    return [abs(a - c) > SATURATION_TOLERANCE * abs(c) + f for c, a, f in zip(tau, tau_act, SATURATION_FLOOR)]
 
 
 def dp_controller_specs(extra_outputs: tuple[VarSpec, ...] = ()) -> list[VarSpec]:
@@ -71,9 +86,9 @@ class PidController(NativeUnit):
         Diagonal gains (surge/x, sway/y, yaw); default eq. 42.
     frame : {"body", "earth"}, optional
         Frame in which the error is formed (see module docstring). Default "body".
-    anti_windup : float or sequence of 3 floats, optional
-        Back-calculation tracking time constant T_t (s, > 0); adds the inputs
-        ``tau_*_act``. Default: off.
+    anti_windup : bool, optional
+        Conditional integration on the achievable force (module docstring); adds the
+        inputs ``tau_*_act``. Default false.
     """
 
     def __init__(self, name: str, **params: Any) -> None:
@@ -86,14 +101,12 @@ class PidController(NativeUnit):
                       for k, u in (("x", "m.s"), ("y", "m.s"), ("psi", "rad.s")))
         names = [n for n, _ in FORCES]
         inputs = [n for n, _ in MEASUREMENTS + SETPOINTS]
-        aw = params.get("anti_windup")
-        self.anti_windup = None if aw is None else vector(name, "anti_windup", aw, positive=True)
-        specs = dp_controller_specs(extra) + (delivered_force_specs() if aw is not None else [])
+        self.anti_windup = params.get("anti_windup", False)
+        if not isinstance(self.anti_windup, bool):
+            raise ParameterError(name, "anti_windup", f"expected true or false, found {self.anti_windup!r}")
+        specs = dp_controller_specs(extra) + (delivered_force_specs() if self.anti_windup else [])
         super().__init__(name, specs, feedthrough={n: inputs for n in names})
-        # back-calculation gains 1/(Ki·T_t); zero where Ki = 0 (no integral to unwind)
-        self._kb = [0.0 if self.anti_windup is None or ki == 0 else 1.0 / (ki * tt)
-                    for ki, tt in zip(self.Ki.tolist(), (self.anti_windup if aw is not None else [1.0] * 3))]
-        self._act = np.array([self.index[n] for n, _ in DELIVERED]) if aw is not None else None
+        self._act = np.array([self.index[n] for n, _ in DELIVERED]) if self.anti_windup else None
         self._integral = [0.0, 0.0, 0.0]
         self._kp, self._ki, self._kd = self.Kp.tolist(), self.Ki.tolist(), self.Kd.tolist()
         self._in = np.array([self.index[n] for n, _ in MEASUREMENTS + SETPOINTS])
@@ -119,13 +132,11 @@ class PidController(NativeUnit):
         e1, e2, e3, d1, d2, d3 = self._errors()
         i = self._integral
         if self._act is not None:
-            kp, ki, kd, kb = self._kp, self._ki, self._kd, self._kb
-            act = self.values[self._act].tolist()
+            kp, ki, kd = self._kp, self._ki, self._kd
             tau = (kp[0] * e1 + ki[0] * i[0] + kd[0] * d1, kp[1] * e2 + ki[1] * i[1] + kd[1] * d2,
                    kp[2] * e3 + ki[2] * i[2] + kd[2] * d3)
-            e1 += kb[0] * (act[0] - tau[0])
-            e2 += kb[1] * (act[1] - tau[1])
-            e3 += kb[2] * (act[2] - tau[2])
+            hold = saturated_dofs(tau, self.values[self._act].tolist())
+            e1, e2, e3 = (0.0 if hold[0] else e1), (0.0 if hold[1] else e2), (0.0 if hold[2] else e3)
         self._integral = [i[0] + h * e1, i[1] + h * e2, i[2] + h * e3]
 
     def save_extra(self) -> list[float]:

@@ -110,6 +110,9 @@ class ThrusterUnit(NativeUnit):
     azimuth angles at 0 clipped into their limits.
     """
 
+    #: Parameters holding a file path (resolved against the scenario file).
+    PATH_PARAMETERS = ("layout",)
+
     def __init__(self, name: str, **params: Any) -> None:
         check_keys(name, params, ("layout", "failed"))
         self.layout: ThrusterLayout = load_unit_layout(name, params.get("layout"))

@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from gibcosim.errors import InvalidInputError
 from gibcosim.master import RunResult
 from gibcosim.metrics import FORCES, compute_metrics
 from gibcosim.recorder import Recorder
@@ -158,6 +159,10 @@ def run_scenario(path: str | Path, out_dir: str | Path | None = None, *, plots: 
     show = _progress_bar() if (progress if progress is not None else sys.stderr.isatty()) else None
     try:
         result = execution.run(progress=show)
+    except InvalidInputError as exc:  # e.g. an FMU binary that does not load: nothing ran
+        meta.update({"status": "invalid", "error": str(exc), "steps_completed": 0, "partial_results": False})
+        _write_json(out / "metadata.json", meta)
+        raise
     finally:
         recorder.close()
     data = recorder.frame()

@@ -173,3 +173,22 @@ def test_debug_shows_traceback(tmp_path, capsys):
     path.write_text("name: t\n")
     code, err = run_cli(["--debug", "validate", str(path)], capsys)
     assert code == 2 and "Traceback" in err
+
+
+def test_fmu_with_garbage_binary_is_an_error_not_a_crash(tmp_path, capsys, built_fmus):
+    import zipfile
+
+    d = tmp_path / "fmus"
+    d.mkdir()
+    with zipfile.ZipFile(REPO / "fmus" / "vessel.fmu") as src, zipfile.ZipFile(d / "vessel.fmu", "w") as dst:
+        for item in src.infolist():
+            data = src.read(item)
+            dst.writestr(item, b"\x7fELF not really a shared library" if item.filename.endswith(".so") else data)
+    (d / "constant_disturbance.fmu").write_bytes((REPO / "fmus" / "constant_disturbance.fmu").read_bytes())
+    path = scenario(tmp_path, fmus=d)
+    code, err = run_cli(["run", str(path), "-o", str(tmp_path / "out"), "--no-plots", "-q"], capsys)
+    assert code == 2, err
+    assert "vessel.fmu" in err and "cannot load the FMU binary" in err
+    assert len(err.strip().splitlines()) == 1
+    meta = json.loads((tmp_path / "out" / "metadata.json").read_text())
+    assert meta["status"] == "invalid" and "cannot load" in meta["error"]

@@ -6,6 +6,11 @@ step. The baseline is the loop one would write by hand on fmpy's ``FMU2Slave``
 (``getReal`` / ``setReal`` / ``doStep``, the PID in plain Python, values appended to a
 list). Reported: µs per step (median of repeats) and the ratio gibcosim / hand loop.
 
+What dominates (measured here: 12.8 µs vs 8.9 µs, 1.44×): the PID as a separate unit
+(set, lazy get with a finiteness check, step: ≈3.5 µs against ≈1.5 µs inline), and the
+recorder reading the plant's outputs with a second ctypes call instead of reusing the
+values the hand loop already holds; the FMU's C step itself is ≈1.7 µs.
+
 Run:  python benchmarks/bench_master.py [--repeats 5]
 """
 

@@ -226,7 +226,14 @@ class Unit(ABC):
         if self.phase is not Phase.STEPPING:
             self._require("do_step", Phase.STEPPING)
         self.time = t
-        self._guard("do_step", self._do_step, t, h)
+        try:  # _guard inlined: this is the hottest call of the master's loop
+            self._do_step(t, h)
+        except (UnitError, InvalidInputError):
+            self.phase = Phase.ERROR
+            raise
+        except Exception as exc:
+            self.phase = Phase.ERROR
+            raise UnitError(self.name, "do_step", f"{type(exc).__name__}: {exc}", self.time) from exc
         self.time = t + h
 
     def get_state(self) -> Any:

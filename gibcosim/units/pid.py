@@ -122,14 +122,15 @@ class PidController(NativeUnit):
         return ex, ey, epsi, -(c * u - s * v), -(s * u + c * v), -r
 
     def compute_outputs(self, t: float) -> None:
-        e1, e2, e3, d1, d2, d3 = self._errors()
+        self._last_errors = self._errors()  # advance() reuses them while the inputs stand
+        e1, e2, e3, d1, d2, d3 = self._last_errors
         kp, ki, kd, i = self._kp, self._ki, self._kd, self._integral
         self.values[self._out] = (kp[0] * e1 + ki[0] * i[0] + kd[0] * d1,
                                   kp[1] * e2 + ki[1] * i[1] + kd[1] * d2,
                                   kp[2] * e3 + ki[2] * i[2] + kd[2] * d3, i[0], i[1], i[2])
 
     def advance(self, t: float, h: float) -> None:
-        e1, e2, e3, d1, d2, d3 = self._errors()
+        e1, e2, e3, d1, d2, d3 = self._errors() if self._dirty else self._last_errors
         i = self._integral
         if self._act is not None:
             kp, ki, kd = self._kp, self._ki, self._kd

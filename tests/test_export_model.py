@@ -143,10 +143,12 @@ def test_feedthrough_dependencies(tmp_path: Path) -> None:
     m.output("y", 2 * x + 3 * m.inputs[0].symbol, unit="m")
     path = export_fmu(m, tmp_path / "lag.fmu")
     md = fmpy.read_model_description(str(path))
-    deps = {o.variable.name: [d.name for d in o.dependencies] for o in md.outputs}
+    # direct feedthrough = the inputs among the dependencies (y also lists the state x,
+    # which FMI requires now that the FMU offers Model Exchange too)
+    deps = {o.variable.name: [d.name for d in o.dependencies if d.causality == "input"] for o in md.outputs}
     assert deps == {"x": [], "y": ["u"]}
     init = {o.variable.name: sorted(d.name for d in o.dependencies) for o in md.initialUnknowns}
-    assert init == {"x": ["x0"], "y": ["u", "x0"]}
+    assert init == {"x": ["x0"], "y": ["u", "x0"], "der(x)": ["k", "u", "x0"]}
     assert fmpy.validation.validate_fmu(str(path)) == []
     # direct feedthrough: a newly set input shows without a step
     res = fmpy.simulate_fmu(str(path), stop_time=0.1, output_interval=0.1,

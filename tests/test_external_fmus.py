@@ -253,7 +253,7 @@ def test_me_get_state_unsupported_is_a_unit_error(pythonfmu3_vessel):
 
 def test_me_adapter_rejects_cs_only_fmu(built_fmus):
     with pytest.raises(InvalidInputError, match="no ModelExchange interface"):
-        FmuModelExchangeUnit("vessel", REPO / "fmus" / "vessel.fmu")
+        FmuModelExchangeUnit("disturbance", REPO / "fmus" / "gauss_markov.fmu")  # stochastic: CS only
 
 
 # ---- errors of the map ---------------------------------------------------------------------------

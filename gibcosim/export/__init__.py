@@ -1,4 +1,4 @@
-"""Model definition in CasADi and export as FMI 2.0 Co-Simulation FMUs.
+"""Model definition in CasADi and export as FMI 2.0 FMUs (Co-Simulation, and Model Exchange for continuous models).
 
 Public API: :class:`Model` (define), :func:`export_fmu` (generate + compile + package),
 :func:`build_models` / :func:`ensure_fmu` (``models/*.py`` -> ``fmus/*.fmu`` with

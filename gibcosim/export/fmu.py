@@ -1,11 +1,19 @@
-"""Export a :class:`~gibcosim.export.model.Model` as an FMI 2.0 Co-Simulation FMU.
+"""Export a :class:`~gibcosim.export.model.Model` as an FMI 2.0 FMU.
+
+Every FMU offers Co-Simulation (RK4 substeps inside ``fmi2DoStep``). A model without
+discrete states also offers Model Exchange from the same binary and modelIdentifier
+(``<ModelExchange>`` beside ``<CoSimulation>``): the importer integrates the ODE.
+Models with discrete states (a sampling grid, e.g. the Gauss-Markov noise) are
+Co-Simulation only: their grid updates are not an ODE, and as time events with random
+draws they would depend on the importer's event handling.
 
 Steps (all before anything is written to ``out_path``):
 
 1. :meth:`Model.validate` -- names, units, shapes, undeclared symbols;
 2. CasADi functions ``init(p) -> (x0, d0)``, ``rk4(x, d, u, p, h) -> x⁺`` (one classic RK4
-   substep, built symbolically), ``out(x, d, u, p) -> y`` and, for models with discrete
-   states, ``update(x, d, u, p, ξ, δ) -> d⁺``; C code by :class:`casadi.CodeGenerator`;
+   substep, built symbolically), ``rhs(x, d, u, p) -> ẋ`` (the state derivatives),
+   ``out(x, d, u, p) -> y`` and, for models with discrete states,
+   ``update(x, d, u, p, ξ, δ) -> d⁺``; C code by :class:`casadi.CodeGenerator`;
 3. ``model_config.h`` (sizes, value references, defaults, GUID) for the hand-written
    wrapper ``c/fmi2_wrapper.c``; ``modelDescription.xml`` with output dependencies from
    the structural dependence of the CasADi expressions on the inputs;
@@ -14,7 +22,10 @@ Steps (all before anything is written to ``out_path``):
 
 Value references: parameters first (``max_step`` if the model has continuous states,
 ``noise_step`` if it has discrete states, ``seed`` if it draws noise, then the model's
-parameters in declaration order), then inputs, then outputs.
+parameters in declaration order), then inputs, then outputs; with Model Exchange then
+the continuous states that are not themselves outputs (causality ``local``) and the
+state derivatives ``der(<state>)`` (``local``, with the ``derivative`` attribute).
+A state is "itself an output" when an output's expression is the state's symbol.
 """
 
 from __future__ import annotations
@@ -34,7 +45,7 @@ import casadi as ca
 
 from gibcosim.errors import BuildError, ModelDefinitionError
 from gibcosim.export.model import Model, Variable
-from gibcosim.export.units import base_unit_attributes
+from gibcosim.export.units import KNOWN_UNITS, base_unit_attributes
 
 #: Directory of the hand-written C wrapper.
 C_DIR = Path(__file__).resolve().parent / "c"
@@ -44,6 +55,33 @@ PLATFORM = "linux64"
 GENERATION_TOOL = "gibcosim.export (CasADi {casadi})"
 
 CFLAGS = ["-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-std=c99", "-Wall"]
+
+
+@dataclass(frozen=True)
+class _StateLayout:
+    """How the continuous states appear as FMU variables (Model Exchange only).
+
+    Attributes
+    ----------
+    has_me : bool
+        Whether the FMU offers Model Exchange.
+    state_vr : list of int
+        For each continuous state, the value reference of the variable holding it (an
+        output, or one of the hidden-state locals).
+    hidden : list of int
+        Indices (into ``model.states``) of the states not exposed as outputs, in the
+        order of their local variables.
+    hidden_names : list of str
+        Names of those local variables.
+    derivative_names : list of str
+        ``der(<state variable>)`` for each state (empty without Model Exchange).
+    """
+
+    has_me: bool
+    state_vr: list[int]
+    hidden: list[int]
+    hidden_names: list[str]
+    derivative_names: list[str]
 
 
 @dataclass(frozen=True)
@@ -101,8 +139,27 @@ def find_compiler() -> str:
                      "`apt-get install gcc`")
 
 
+def supports_model_exchange(model: Model) -> bool:
+    """Whether the FMU of ``model`` also offers FMI 2.0 Model Exchange.
+
+    Parameters
+    ----------
+    model : Model
+        The model definition.
+
+    Returns
+    -------
+    bool
+        True for models without discrete states (pure ODE plus outputs); models with a
+        discrete-update / noise grid are Co-Simulation only.
+    """
+    return not model.discrete_states
+
+
 def export_fmu(model: Model, out_path: Path | str, max_step_default: float = 0.01) -> Path:
-    """Generate, compile and package ``model`` as an FMI 2.0 Co-Simulation FMU.
+    """Generate, compile and package ``model`` as an FMI 2.0 FMU.
+
+    Co-Simulation always; Model Exchange too when :func:`supports_model_exchange`.
 
     Parameters
     ----------
@@ -134,8 +191,9 @@ def export_fmu(model: Model, out_path: Path | str, max_step_default: float = 0.0
     out_path = Path(out_path)
     compiler = find_compiler()
     params = _fmu_parameters(model, float(max_step_default))
+    layout = _state_layout(model, params)
     functions = _casadi_functions(model, params)
-    guid = _guid(model, params, functions)
+    guid = _guid(model, params, functions, layout)
 
     with tempfile.TemporaryDirectory(prefix=f"gibcosim_{model.name}_") as tmp:
         root = Path(tmp) / "fmu"
@@ -149,7 +207,8 @@ def export_fmu(model: Model, out_path: Path | str, max_step_default: float = 0.0
             cg.add(f)
         cg.generate(str(src) + os.sep)
         sizes = _work_sizes(list(functions.values()))
-        (src / "model_config.h").write_text(_config_header(model, params, guid, sizes))
+        (src / "model_config.h").write_text(_config_header(model, params, guid, sizes,
+                                                                 layout))
         shutil.copy(WRAPPER_SOURCE, src / WRAPPER_SOURCE.name)
         headers = fmi_headers_dir()
         for name in FMI2_HEADERS:
@@ -173,7 +232,7 @@ def export_fmu(model: Model, out_path: Path | str, max_step_default: float = 0.0
             raise BuildError(f"model '{model.name}': compilation failed "
                              f"(exit {proc.returncode}): {first}")
 
-        xml = _model_description(model, params, guid)
+        xml = _model_description(model, params, guid, layout)
         (root / "modelDescription.xml").write_bytes(xml)
         out_path.parent.mkdir(parents=True, exist_ok=True)
         _zip_dir(root, out_path)
@@ -187,7 +246,8 @@ def _fmu_parameters(model: Model, max_step_default: float) -> list[_Param]:
     params: list[_Param] = []
     if model.states:  # without continuous states there is nothing to integrate
         params.append(_Param("max_step", max_step_default, "s",
-                             "largest RK4 substep inside fmi2DoStep", ca.SX.sym("max_step")))
+                             "largest RK4 substep inside fmi2DoStep (Co-Simulation)",
+                             ca.SX.sym("max_step")))
     if model.discrete_states:
         cfg = model.sampling_config
         params.append(_Param("noise_step", cfg.step, "s",
@@ -201,6 +261,47 @@ def _fmu_parameters(model: Model, max_step_default: float) -> list[_Param]:
     params += [_Param(p.name, p.value, p.unit, p.description, p.symbol)
                for p in model.parameters]
     return params
+
+
+def _state_layout(model: Model, params: list[_Param]) -> _StateLayout:
+    """Variables of the continuous states and their derivatives (see module docstring)."""
+    if not supports_model_exchange(model):
+        return _StateLayout(False, [], [], [], [])
+    taken = {q.name for q in params} | {v.name for v in model.inputs + model.outputs}
+    y0 = len(params) + len(model.inputs)
+    n_y = len(model.outputs)
+    state_vr: list[int] = []
+    hidden: list[int] = []
+    hidden_names: list[str] = []
+    for i, st in enumerate(model.states):
+        k = next((k for k, out in enumerate(model.outputs)
+                  if out.expr.is_symbolic() and ca.is_equal(out.expr, st.symbol)), None)
+        if k is not None:
+            state_vr.append(y0 + k)
+            continue
+        name = st.name
+        while name in taken:  # an FMI variable of that name is something else
+            name = f"state_{name}"
+        taken.add(name)
+        state_vr.append(y0 + n_y + len(hidden))
+        hidden.append(i)
+        hidden_names.append(name)
+    names = {y0 + k: out.name for k, out in enumerate(model.outputs)}
+    names.update({y0 + n_y + j: n for j, n in enumerate(hidden_names)})
+    derivative_names = [f"der({names[vr]})" for vr in state_vr]
+    return _StateLayout(True, state_vr, hidden, hidden_names, derivative_names)
+
+
+def _derivative_unit(unit: str) -> str | None:
+    """The known unit of d/dt of a quantity in ``unit`` (None if there is none)."""
+    target = dict(KNOWN_UNITS[unit])
+    target["s"] = target.get("s", 0) - 1
+    if target["s"] == 0:
+        del target["s"]
+    for name, attrs in KNOWN_UNITS.items():
+        if dict(attrs) == target:
+            return name
+    return None
 
 
 def _vec(vars_: list[Variable]) -> ca.SX:
@@ -229,7 +330,9 @@ def _casadi_functions(model: Model, params: list[_Param]) -> dict[str, ca.Functi
         "out": ca.Function(f"{n}_out", [x, d, u, p], [y], ["x", "d", "u", "p"], ["y"]),
     }
     if model.states:
-        f = ca.Function("f", [x, d, u, p], [ca.vertcat(*[v.expr for v in model.states])])
+        f = ca.Function(f"{n}_rhs", [x, d, u, p], [ca.vertcat(*[v.expr for v in model.states])],
+                        ["x", "d", "u", "p"], ["dx"])
+        fns["rhs"] = f
         h = ca.SX.sym("h")
         k1 = f(x, d, u, p)
         k2 = f(x + h / 2 * k1, d, u, p)
@@ -255,7 +358,8 @@ def _work_sizes(functions: list[ca.Function]) -> dict[str, int]:
     }
 
 
-def _guid(model: Model, params: list[_Param], functions: dict[str, ca.Function]) -> str:
+def _guid(model: Model, params: list[_Param], functions: dict[str, ca.Function],
+          layout: _StateLayout) -> str:
     """Deterministic GUID: same model definition -> same GUID (reproducible FMUs)."""
     h = hashlib.sha256()
     h.update(WRAPPER_SOURCE.read_bytes())
@@ -264,6 +368,7 @@ def _guid(model: Model, params: list[_Param], functions: dict[str, ca.Function])
         h.update(f"{q.name}|{q.value!r}|{q.unit}\n".encode())
     for v in model.inputs + model.outputs:
         h.update(f"{v.kind}|{v.name}|{v.unit}|{v.value!r}\n".encode())
+    h.update(f"ME {layout.has_me} {layout.state_vr} {layout.hidden_names}\n".encode())
     for key in sorted(functions):
         h.update(functions[key].serialize().encode())
     return "{" + str(uuid.UUID(bytes=h.digest()[:16], version=5)) + "}"
@@ -281,8 +386,9 @@ def _c_string(s: str) -> str:
 
 
 def _config_header(model: Model, params: list[_Param], guid: str,
-                   sizes: dict[str, int]) -> str:
-    names = [q.name for q in params] + [v.name for v in model.inputs + model.outputs]
+                   sizes: dict[str, int], layout: _StateLayout) -> str:
+    names = [q.name for q in params] + [v.name for v in model.inputs + model.outputs] \
+        + layout.hidden_names + layout.derivative_names
     idx = {q.name: i for i, q in enumerate(params)}
     n = model.name
     lines = [
@@ -297,6 +403,9 @@ def _config_header(model: Model, params: list[_Param], guid: str,
         f"#define GC_NU {len(model.inputs)}",
         f"#define GC_NP {len(params)}",
         f"#define GC_NY {len(model.outputs)}",
+        f"#define GC_HAS_ME {int(layout.has_me)}",
+        f"#define GC_NXL {len(layout.hidden)}",
+        f"#define GC_NDER {len(layout.derivative_names)}",
         f"#define GC_IDX_MAX_STEP {idx.get('max_step', -1)}",
         f"#define GC_IDX_NOISE_STEP {idx.get('noise_step', -1)}",
         f"#define GC_IDX_SEED {idx.get('seed', -1)}",
@@ -304,6 +413,7 @@ def _config_header(model: Model, params: list[_Param], guid: str,
         f"#define GC_F_INIT {n}_init",
         f"#define GC_F_OUT {n}_out",
         f"#define GC_F_RK4 {n}_rk4",
+        f"#define GC_F_RHS {n}_rhs",
         f"#define GC_F_UPDATE {n}_update",
         "/* parameter defaults, by value reference */",
         "static const double GC_P_DEFAULT[] = {"
@@ -311,6 +421,9 @@ def _config_header(model: Model, params: list[_Param], guid: str,
         "/* input start values, value reference GC_NP + i */",
         "static const double GC_U_START[] = {"
         + (", ".join(_c_double(v.value) for v in model.inputs) or "0.0") + "};",
+        "/* state index of each hidden-state local, value reference GC_VR_XL + j */",
+        "static const int GC_XL_STATE[] = {"
+        + (", ".join(str(i) for i in layout.hidden) or "0") + "};",
         "/* names, by value reference (for messages) */",
         "static const char *const GC_NAMES[] = {"
         + ", ".join(_c_string(s) for s in names) + "};",
@@ -336,10 +449,10 @@ def _sources_readme(name: str) -> str:
     return (
         f"# Sources of the FMU `{name}`\n\n"
         "Generated by gibcosim.export (`gibcosim build` in the gibcosim repository).\n\n"
-        "- `fmi2_wrapper.c`: hand-written FMI 2.0 Co-Simulation wrapper (same for every "
-        "gibcosim model)\n"
+        "- `fmi2_wrapper.c`: hand-written FMI 2.0 Co-Simulation and Model Exchange "
+        "wrapper (same for every gibcosim model)\n"
         "- `model_cg.c`, `model_cg.h`: CasADi-generated model functions "
-        "(start values, RK4 substep, outputs, discrete update)\n"
+        "(start values, RK4 substep, derivatives, outputs, discrete update)\n"
         "- `model_config.h`: generated sizes, value references, defaults and GUID\n"
         "- `fmi2*.h`: FMI 2.0 standard headers\n\n"
         "Rebuild on Linux (from this directory):\n\n"
@@ -356,7 +469,8 @@ def _fmt(v: float) -> str:
     return repr(float(v))
 
 
-def _model_description(model: Model, params: list[_Param], guid: str) -> bytes:
+def _model_description(model: Model, params: list[_Param], guid: str,
+                       layout: _StateLayout) -> bytes:
     root = ET.Element("fmiModelDescription", {
         "fmiVersion": "2.0",
         "modelName": model.name,
@@ -366,6 +480,25 @@ def _model_description(model: Model, params: list[_Param], guid: str) -> bytes:
         "variableNamingConvention": "flat",
         "numberOfEventIndicators": "0",
     })
+    common = {
+        "canBeInstantiatedOnlyOncePerProcess": "false",
+        "canNotUseMemoryManagementFunctions": "false",
+        "canGetAndSetFMUstate": "true",
+        "canSerializeFMUstate": "true",
+        "providesDirectionalDerivative": "false",
+    }
+    if layout.has_me:
+        root.append(ET.Comment(" Model Exchange and Co-Simulation from the same binary "))
+        me = ET.SubElement(root, "ModelExchange", {
+            "modelIdentifier": model.name,
+            "needsExecutionTool": "false",
+            "completedIntegratorStepNotNeeded": "true",
+            **common,
+        })
+        _source_files(me)
+    else:
+        root.append(ET.Comment(" Co-Simulation only: the discrete updates on the sampling "
+                               "grid (noise_step) are not an ODE, so no Model Exchange "))
     cs = ET.SubElement(root, "CoSimulation", {
         "modelIdentifier": model.name,
         "needsExecutionTool": "false",
@@ -373,29 +506,33 @@ def _model_description(model: Model, params: list[_Param], guid: str) -> bytes:
         "canInterpolateInputs": "false",
         "maxOutputDerivativeOrder": "0",
         "canRunAsynchronuously": "false",
-        "canBeInstantiatedOnlyOncePerProcess": "false",
-        "canNotUseMemoryManagementFunctions": "false",
-        "canGetAndSetFMUstate": "true",
-        "canSerializeFMUstate": "true",
-        "providesDirectionalDerivative": "false",
+        **common,
     })
-    files = ET.SubElement(cs, "SourceFiles")
-    for name in ("fmi2_wrapper.c", "model_cg.c"):
-        ET.SubElement(files, "File", {"name": name})
+    _source_files(cs)
 
-    variables: list[tuple[str, str, str, str | None, float | None, str, str]] = []
+    # (name, causality, variability, initial, start, unit, description, derivative of)
+    variables: list[tuple[str, str, str, str | None, float | None, str | None, str,
+                          int | None]] = []
     for q in params:
         variables.append((q.name, "parameter", "fixed", "exact", q.value, q.unit,
-                          q.description))
+                          q.description, None))
     for v in model.inputs:
         variables.append((v.name, "input", "continuous", None, v.value, v.unit,
-                          v.description))
+                          v.description, None))
     for v in model.outputs:
         variables.append((v.name, "output", "continuous", "calculated", None, v.unit,
-                          v.description))
+                          v.description, None))
+    for i, name in zip(layout.hidden, layout.hidden_names):
+        st = model.states[i]
+        variables.append((name, "local", "continuous", "calculated", None, st.unit,
+                          st.description or f"continuous state {st.name}", None))
+    for st, vr, name in zip(model.states, layout.state_vr, layout.derivative_names):
+        variables.append((name, "local", "continuous", "calculated", None,
+                          _derivative_unit(st.unit), f"time derivative of state {st.name}",
+                          vr))
 
     units = ET.SubElement(root, "UnitDefinitions")
-    for unit in sorted({var[5] for var in variables}):
+    for unit in sorted({var[5] for var in variables if var[5] is not None}):
         el = ET.SubElement(units, "Unit", {"name": unit})
         attrs = base_unit_attributes(unit)
         if attrs:
@@ -414,7 +551,8 @@ def _model_description(model: Model, params: list[_Param], guid: str) -> bytes:
     })
 
     mv = ET.SubElement(root, "ModelVariables")
-    for vr, (name, causality, variability, initial, start, unit, desc) in enumerate(variables):
+    for vr, (name, causality, variability, initial, start, unit, desc, of) \
+            in enumerate(variables):
         attrs = {"name": name, "valueReference": str(vr)}
         if desc:
             attrs["description"] = desc
@@ -422,54 +560,86 @@ def _model_description(model: Model, params: list[_Param], guid: str) -> bytes:
         if initial is not None:
             attrs["initial"] = initial
         sv = ET.SubElement(mv, "ScalarVariable", attrs)
-        real = {"unit": unit}
+        real = {"unit": unit} if unit is not None else {}
         if start is not None:
             real["start"] = _fmt(start)
+        if of is not None:
+            real["derivative"] = str(of + 1)  # 1-based index of the state variable
         ET.SubElement(sv, "Real", real)
 
-    # 1-based indices into ModelVariables (= value reference + 1).
-    n_p, n_u = len(params), len(model.inputs)
-    input_index = [n_p + j + 1 for j in range(n_u)]
-    out_deps, init_deps = _dependencies(model, params)
+    # Indices are 1-based into ModelVariables (= value reference + 1).
+    deps = _dependencies(model, params, layout)
     ms = ET.SubElement(root, "ModelStructure")
-    outs = ET.SubElement(ms, "Outputs")
-    for k, deps in enumerate(out_deps):
-        ET.SubElement(outs, "Unknown", {
-            "index": str(n_p + n_u + k + 1),
-            "dependencies": " ".join(str(input_index[j]) for j in deps),
-        })
-    inits = ET.SubElement(ms, "InitialUnknowns")
-    for k, deps in enumerate(init_deps):
-        ET.SubElement(inits, "Unknown", {
-            "index": str(n_p + n_u + k + 1),
-            "dependencies": " ".join(str(i + 1) for i in deps),
-        })
+    for tag, entries in (("Outputs", deps.outputs), ("Derivatives", deps.derivatives),
+                         ("InitialUnknowns", deps.initial)):
+        if not entries:
+            continue  # Derivatives only with Model Exchange
+        el = ET.SubElement(ms, tag)
+        for vr, known in entries:
+            ET.SubElement(el, "Unknown", {
+                "index": str(vr + 1),
+                "dependencies": " ".join(str(k + 1) for k in known),
+            })
     ET.indent(root)
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True) + b"\n"
 
 
-def _dependencies(model: Model, params: list[_Param]) -> tuple[list[list[int]],
-                                                               list[list[int]]]:
-    """Structural dependencies of each output.
+def _source_files(parent: ET.Element) -> None:
+    files = ET.SubElement(parent, "SourceFiles")
+    for name in ("fmi2_wrapper.c", "model_cg.c"):
+        ET.SubElement(files, "File", {"name": name})
+
+
+@dataclass(frozen=True)
+class _Dependencies:
+    """ModelStructure entries: (value reference, value references it depends on)."""
+
+    outputs: list[tuple[int, list[int]]]
+    derivatives: list[tuple[int, list[int]]]
+    initial: list[tuple[int, list[int]]]
+
+
+def _dependencies(model: Model, params: list[_Param], layout: _StateLayout) -> _Dependencies:
+    """Structural dependencies of the outputs, derivatives and initial unknowns.
+
+    In step / continuous-time mode the knowns are the inputs and (with Model Exchange,
+    where they are variables) the continuous states; an output that *is* a state lists
+    no dependencies. In initialization mode the states equal their start values, so the
+    knowns are the parameters and inputs.
 
     Returns
     -------
-    tuple
-        (for each output: indices of the inputs it depends on directly (step mode),
-        for each output: 0-based ModelVariables indices of the parameters and inputs it
-        depends on in initialization mode, where states equal their start values).
+    _Dependencies
+        Entries in ascending value-reference order (0-based value references).
     """
+    n_p, n_u = len(params), len(model.inputs)
+    y0 = n_p + n_u
     by_name = {q.name: q.symbol for q in params}
     subs_from = [v.symbol for v in model.states + model.discrete_states]
     subs_to = [by_name[v.start_param] if v.start_param else ca.SX(v.value)
                for v in model.states + model.discrete_states]
-    out_deps, init_deps = [], []
-    for v in model.outputs:
-        out_deps.append([j for j, u in enumerate(model.inputs) if ca.depends_on(v.expr, u.symbol)])
-        y0 = ca.substitute([v.expr], subs_from, subs_to)[0] if subs_from else v.expr
-        knowns = [q.symbol for q in params] + [u.symbol for u in model.inputs]
-        init_deps.append([i for i, s in enumerate(knowns) if ca.depends_on(y0, s)])
-    return out_deps, init_deps
+    init_knowns = [q.symbol for q in params] + [u.symbol for u in model.inputs]
+    step_knowns = [(n_p + j, u.symbol) for j, u in enumerate(model.inputs)]
+    step_knowns += [(vr, st.symbol) for st, vr in zip(model.states, layout.state_vr)]
+
+    def step_deps(expr: ca.SX, own_vr: int) -> list[int]:
+        return sorted(vr for vr, sym in step_knowns
+                      if vr != own_vr and ca.depends_on(expr, sym))
+
+    def init_deps(expr: ca.SX) -> list[int]:
+        e0 = ca.substitute([expr], subs_from, subs_to)[0] if subs_from else expr
+        return [i for i, sym in enumerate(init_knowns) if ca.depends_on(e0, sym)]
+
+    outputs = [(y0 + k, step_deps(v.expr, y0 + k)) for k, v in enumerate(model.outputs)]
+    initial = [(y0 + k, init_deps(v.expr)) for k, v in enumerate(model.outputs)]
+    for i in layout.hidden:
+        initial.append((layout.state_vr[i], init_deps(model.states[i].symbol)))
+    derivatives: list[tuple[int, list[int]]] = []
+    der0 = y0 + len(model.outputs) + len(layout.hidden)
+    for i, st in enumerate(model.states if layout.has_me else []):
+        derivatives.append((der0 + i, step_deps(st.expr, -1)))
+        initial.append((der0 + i, init_deps(st.expr)))
+    return _Dependencies(outputs, derivatives, initial)
 
 
 def _zip_dir(root: Path, out_path: Path) -> None:

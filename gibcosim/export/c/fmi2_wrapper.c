@@ -1,10 +1,11 @@
 /*
- * fmi2_wrapper.c -- FMI 2.0 Co-Simulation around CasADi-generated model functions.
+ * fmi2_wrapper.c -- FMI 2.0 Co-Simulation and Model Exchange around CasADi-generated
+ * model functions.
  *
  * Written by hand once, shared by every gibcosim model. What is model-specific lives in
  * two generated files: model_config.h (sizes, value references, defaults, GUID) and
- * model_cg.c/.h (CasADi code of the start values, the RK4 substep, the outputs and the
- * discrete update).
+ * model_cg.c/.h (CasADi code of the start values, the RK4 substep, the state
+ * derivatives, the outputs and the discrete update).
  *
  * Design points
  *  - All mutable data is in the instance (gc_state inside gc_instance): several
@@ -17,6 +18,10 @@
  *    Argument errors (bad value reference, wrong call order, null pointers) reject the
  *    call and leave the instance unchanged; a failed step puts it into the error phase
  *    (leave it with SetFMUstate, Reset, Terminate or FreeInstance).
+ *  - Model Exchange (GC_HAS_ME, models without discrete states): the importer sets time
+ *    and continuous states and reads the derivatives; there are no event indicators and
+ *    no time events. An instance is either fmi2CoSimulation or fmi2ModelExchange; a
+ *    function of the other interface returns fmi2Error with a message.
  */
 #include <math.h>
 #include <stdarg.h>
@@ -31,7 +36,11 @@
 #include "model_cg.h"
 
 #define ALLOC1(n) ((n) > 0 ? (n) : 1)
-#define GC_NVR (GC_NP + GC_NU + GC_NY)
+/* Value references: parameters, inputs, outputs, states not exposed as outputs,
+ * state derivatives (the last two only with Model Exchange). */
+#define GC_VR_XL (GC_NP + GC_NU + GC_NY)
+#define GC_VR_DER (GC_VR_XL + GC_NXL)
+#define GC_NVR (GC_VR_DER + GC_NDER)
 #define GC_STATE_MAGIC 0x6769626373746174ULL /* "gibcstat" */
 #define GC_SER_MAGIC "GIBCOSM1"
 /* A grid point within this fraction of noise_step of the step end counts as reached,
@@ -47,7 +56,9 @@ typedef enum {
     PHASE_INITIALIZATION = 2,
     PHASE_STEP_COMPLETE = 3,
     PHASE_TERMINATED = 4,
-    PHASE_ERROR = 5
+    PHASE_ERROR = 5,
+    PHASE_EVENT = 6,      /* Model Exchange: event mode */
+    PHASE_CONTINUOUS = 7  /* Model Exchange: continuous-time mode */
 } gc_phase;
 
 /* Ordered doubles first, then 64-bit integers, then 32-bit: no padding holes. */
@@ -85,6 +96,7 @@ typedef struct {
     fmi2CallbackFunctions cb;
     char *name;
     int logging_on;
+    int me; /* instantiated as fmi2ModelExchange (else fmi2CoSimulation) */
     const casadi_real *arg[ALLOC1(GC_SZ_ARG)];
     casadi_real *res[ALLOC1(GC_SZ_RES)];
     casadi_int iw[ALLOC1(GC_SZ_IW)];
@@ -132,6 +144,8 @@ static const char *gc_phase_name(int32_t phase) {
     case PHASE_STEP_COMPLETE: return "step mode";
     case PHASE_TERMINATED: return "terminated";
     case PHASE_ERROR: return "error (after a failed call)";
+    case PHASE_EVENT: return "event mode";
+    case PHASE_CONTINUOUS: return "continuous-time mode";
     default: return "invalid";
     }
 }
@@ -152,7 +166,34 @@ static int gc_check(gc_instance *c, const char *fn, unsigned allowed) {
 #define P_STEP (1u << PHASE_STEP_COMPLETE)
 #define P_TERM (1u << PHASE_TERMINATED)
 #define P_ERR (1u << PHASE_ERROR)
-#define P_ANY (P_INST | P_INIT | P_STEP | P_TERM | P_ERR)
+#define P_EVENT (1u << PHASE_EVENT)
+#define P_CONT (1u << PHASE_CONTINUOUS)
+#define P_RUN (P_STEP | P_EVENT | P_CONT) /* after initialization (CS or ME) */
+#define P_ANY (P_INST | P_INIT | P_RUN | P_TERM | P_ERR)
+#define P_CS_PHASES (P_INST | P_INIT | P_STEP | P_TERM | P_ERR)
+#define P_ME_PHASES (P_INST | P_INIT | P_EVENT | P_CONT | P_TERM | P_ERR)
+
+/* As gc_check, and the instance must be of the interface the function belongs to. */
+static int gc_check_type(gc_instance *c, const char *fn, int me, unsigned allowed) {
+    if (c == NULL) return 1;
+    if (c->me != me) {
+        LOG_ERROR(c, "%s: a %s function, but this instance was instantiated as %s", fn,
+                  me ? "Model Exchange" : "Co-Simulation",
+                  c->me ? "fmi2ModelExchange" : "fmi2CoSimulation");
+        return 1;
+    }
+    return gc_check(c, fn, allowed);
+}
+
+#define gc_check_cs(c, fn, allowed) gc_check_type((c), (fn), 0, (allowed))
+#define gc_check_me(c, fn, allowed) gc_check_type((c), (fn), 1, (allowed))
+
+/* Whether a (saved) phase belongs to this instance's interface. */
+static int gc_phase_fits(const gc_instance *c, int32_t phase) {
+    unsigned allowed = c->me ? P_ME_PHASES : P_CS_PHASES;
+    return phase >= PHASE_INSTANTIATED && phase <= PHASE_CONTINUOUS &&
+           (allowed & (1u << phase)) != 0;
+}
 
 /* ------------------------------------------------------------------ random numbers */
 
@@ -221,6 +262,38 @@ static int gc_eval_out(gc_instance *c, const double *x, const double *d, const d
     c->arg[3] = p;
     c->res[0] = y;
     return GC_F_OUT(c->arg, c->res, c->iw, c->w, 0);
+}
+
+/* Time derivatives of the continuous states. */
+static int gc_eval_rhs(gc_instance *c, const double *x, const double *d, const double *u,
+                       const double *p, double *dx) {
+#if GC_NX > 0
+    c->arg[0] = x;
+    c->arg[1] = d;
+    c->arg[2] = u;
+    c->arg[3] = p;
+    c->res[0] = dx;
+    return GC_F_RHS(c->arg, c->res, c->iw, c->w, 0);
+#else
+    (void)c; (void)x; (void)d; (void)u; (void)p; (void)dx;
+    return 0;
+#endif
+}
+
+/* Current continuous and discrete states: in initialization mode they follow the
+ * (settable) start parameters and are computed into x0, d0; afterwards they are the
+ * instance's. Returns 0 on success. */
+static int gc_current_states(gc_instance *c, double *x0, double *d0, const double **x,
+                             const double **d) {
+    if (c->s.phase == PHASE_INITIALIZATION) {
+        if (gc_eval_init(c, &c->s, x0, d0)) return 1;
+        *x = x0;
+        *d = d0;
+    } else {
+        *x = c->s.x;
+        *d = c->s.d;
+    }
+    return 0;
 }
 
 /* Integrates the continuous states of s over [s->time, t1] with equal RK4 substeps of
@@ -377,9 +450,11 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         LOG_ERROR(&tmp, "fmi2Instantiate: instanceName is empty");
         return NULL;
     }
-    if (fmuType != fmi2CoSimulation) {
-        LOG_ERROR(&tmp, "fmi2Instantiate: %s supports only fmi2CoSimulation",
-                  GC_MODEL_IDENTIFIER);
+    if (fmuType != fmi2CoSimulation && !(GC_HAS_ME && fmuType == fmi2ModelExchange)) {
+        LOG_ERROR(&tmp, "fmi2Instantiate: %s supports only fmi2CoSimulation%s",
+                  GC_MODEL_IDENTIFIER, GC_HAS_ME ? " and fmi2ModelExchange" :
+                  " (its discrete-time updates on a sampling grid can not be "
+                  "expressed as Model Exchange)");
         return NULL;
     }
     if (fmuGUID == NULL || strcmp(fmuGUID, GC_GUID) != 0) {
@@ -402,6 +477,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     }
     memcpy(c->name, instanceName, len + 1);
     c->logging_on = loggingOn ? 1 : 0;
+    c->me = fmuType == fmi2ModelExchange;
     gc_defaults(&c->s);
     return (fmi2Component)c;
 }
@@ -463,14 +539,14 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component comp) {
     gc_seed(&s, 0);
 #endif
     s.time = s.t_start;
-    s.phase = PHASE_STEP_COMPLETE;
+    s.phase = c->me ? PHASE_EVENT : PHASE_STEP_COMPLETE; /* ME starts in event mode */
     c->s = s;
     return fmi2OK;
 }
 
 fmi2Status fmi2Terminate(fmi2Component comp) {
     gc_instance *c = (gc_instance *)comp;
-    if (gc_check(c, "fmi2Terminate", P_INIT | P_STEP | P_ERR)) return fmi2Error;
+    if (gc_check(c, "fmi2Terminate", P_INIT | P_RUN | P_ERR)) return fmi2Error;
     c->s.phase = PHASE_TERMINATED;
     return fmi2OK;
 }
@@ -496,11 +572,12 @@ static int gc_check_array(gc_instance *c, const char *fn, const fmi2ValueReferen
 fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
                        fmi2Real value[]) {
     gc_instance *c = (gc_instance *)comp;
-    double y[ALLOC1(GC_NY)], x0[ALLOC1(GC_NX)], d0[ALLOC1(GC_ND)];
-    const double *x = c ? c->s.x : NULL, *d = c ? c->s.d : NULL;
-    int have_y = 0;
+    double y[ALLOC1(GC_NY)], dx[ALLOC1(GC_NX)] = {0.0}, x0[ALLOC1(GC_NX)],
+        d0[ALLOC1(GC_ND)];
+    const double *x = NULL, *d = NULL;
+    int have_y = 0, have_dx = 0;
     size_t i;
-    if (gc_check(c, "fmi2GetReal", P_INIT | P_STEP | P_TERM | P_ERR)) return fmi2Error;
+    if (gc_check(c, "fmi2GetReal", P_INIT | P_RUN | P_TERM | P_ERR)) return fmi2Error;
     if (gc_check_array(c, "fmi2GetReal", vr, nvr, value)) return fmi2Error;
     for (i = 0; i < nvr; i++) {
         if (vr[i] >= GC_NVR) {
@@ -513,24 +590,32 @@ fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t
         fmi2ValueReference r = vr[i];
         if (r < GC_NP) {
             value[i] = c->s.p[r];
-        } else if (r < GC_NP + GC_NU) {
+            continue;
+        }
+        if (r < GC_NP + GC_NU) {
             value[i] = c->s.u[r - GC_NP];
-        } else {
-            if (!have_y) {
-                /* In initialization mode the states follow the (settable) start
-                 * parameters; afterwards they are the integrated ones. */
-                if (c->s.phase == PHASE_INITIALIZATION) {
-                    if (gc_eval_init(c, &c->s, x0, d0)) return fmi2Error;
-                    x = x0;
-                    d = d0;
-                }
-                if (gc_eval_out(c, x, d, c->s.u, c->s.p, y)) {
-                    LOG_ERROR(c, "fmi2GetReal: output evaluation failed");
-                    return fmi2Error;
-                }
-                have_y = 1;
+            continue;
+        }
+        if (x == NULL && gc_current_states(c, x0, d0, &x, &d)) {
+            LOG_ERROR(c, "fmi2GetReal: evaluation of the start values failed");
+            return fmi2Error;
+        }
+        if (r < GC_VR_XL) {
+            if (!have_y && gc_eval_out(c, x, d, c->s.u, c->s.p, y)) {
+                LOG_ERROR(c, "fmi2GetReal: output evaluation failed");
+                return fmi2Error;
             }
+            have_y = 1;
             value[i] = y[r - GC_NP - GC_NU];
+        } else if (r < GC_VR_DER) {
+            value[i] = x[GC_XL_STATE[r - GC_VR_XL]];
+        } else {
+            if (!have_dx && gc_eval_rhs(c, x, d, c->s.u, c->s.p, dx)) {
+                LOG_ERROR(c, "fmi2GetReal: derivative evaluation failed");
+                return fmi2Error;
+            }
+            have_dx = 1;
+            value[i] = dx[r - GC_VR_DER];
         }
     }
     return fmi2OK;
@@ -540,7 +625,7 @@ fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t
                        const fmi2Real value[]) {
     gc_instance *c = (gc_instance *)comp;
     size_t i;
-    if (gc_check(c, "fmi2SetReal", P_INST | P_INIT | P_STEP)) return fmi2Error;
+    if (gc_check(c, "fmi2SetReal", P_INST | P_INIT | P_RUN)) return fmi2Error;
     if (gc_check_array(c, "fmi2SetReal", vr, nvr, value)) return fmi2Error;
     /* Check everything first so a rejected call changes nothing. */
     for (i = 0; i < nvr; i++) {
@@ -551,12 +636,12 @@ fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t
             return fmi2Error;
         }
         if (r >= GC_NP + GC_NU) {
-            LOG_ERROR(c, "fmi2SetReal: '%s' (vr %u) is an output and can not be set",
-                      GC_NAMES[r], (unsigned)r);
+            LOG_ERROR(c, "fmi2SetReal: '%s' (vr %u) is computed by the FMU and can not be "
+                      "set", GC_NAMES[r], (unsigned)r);
             return fmi2Error;
         }
         if (r < GC_NP) {
-            if (c->s.phase == PHASE_STEP_COMPLETE) {
+            if ((1u << c->s.phase) & P_RUN) {
                 LOG_ERROR(c, "fmi2SetReal: parameter '%s' is fixed and can not be set "
                           "after initialization", GC_NAMES[r]);
                 return fmi2Error;
@@ -633,6 +718,12 @@ fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate FMUstate) {
     if (gc_check(c, "fmi2SetFMUstate", P_ANY)) return fmi2Error;
     if (saved == NULL || saved->magic != GC_STATE_MAGIC) {
         LOG_ERROR(c, "fmi2SetFMUstate: FMUstate is NULL or not a state of this FMU");
+        return fmi2Error;
+    }
+    if (!gc_phase_fits(c, saved->s.phase)) {
+        LOG_ERROR(c, "fmi2SetFMUstate: the state was saved in phase '%s', which an %s "
+                  "instance does not have", gc_phase_name(saved->s.phase),
+                  c->me ? "fmi2ModelExchange" : "fmi2CoSimulation");
         return fmi2Error;
     }
     c->s = saved->s;
@@ -733,7 +824,7 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte serialized
         return fmi2Error;
     }
     if (h.checksum != gc_checksum((const unsigned char *)&s, sizeof s) ||
-        s.phase < PHASE_INSTANTIATED || s.phase > PHASE_ERROR) {
+        s.phase < PHASE_INSTANTIATED || s.phase > PHASE_CONTINUOUS) {
         LOG_ERROR(c, "fmi2DeSerializeFMUstate: serialized state is corrupted");
         return fmi2Error;
     }
@@ -800,7 +891,7 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint,
     gc_state s;
     double t0 = currentCommunicationPoint, h = communicationStepSize, t_end;
     (void)noSetFMUStatePriorToCurrentPoint;
-    if (gc_check(c, "fmi2DoStep", P_STEP)) return fmi2Error;
+    if (gc_check_cs(c, "fmi2DoStep", P_STEP)) return fmi2Error;
     if (!isfinite(t0) || !isfinite(h) || h < 0.0) {
         LOG_ERROR(c, "fmi2DoStep: need finite t and step size >= 0, got t=%g, h=%g", t0, h);
         return fmi2Error;
@@ -871,7 +962,7 @@ fmi2Status fmi2GetStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Status 
 
 fmi2Status fmi2GetRealStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Real *value) {
     gc_instance *c = (gc_instance *)comp;
-    if (c == NULL) return fmi2Error;
+    if (gc_check_cs(c, "fmi2GetRealStatus", P_ANY)) return fmi2Error;
     if (s == fmi2LastSuccessfulTime && value != NULL) {
         *value = c->s.time;
         return fmi2OK;
@@ -892,7 +983,7 @@ fmi2Status fmi2GetIntegerStatus(fmi2Component comp, const fmi2StatusKind s,
 fmi2Status fmi2GetBooleanStatus(fmi2Component comp, const fmi2StatusKind s,
                                 fmi2Boolean *value) {
     gc_instance *c = (gc_instance *)comp;
-    if (c == NULL) return fmi2Error;
+    if (gc_check_cs(c, "fmi2GetBooleanStatus", P_ANY)) return fmi2Error;
     if (s == fmi2Terminated && value != NULL) {
         *value = fmi2False; /* the FMU never asks to stop the simulation */
         return fmi2OK;
@@ -908,4 +999,153 @@ fmi2Status fmi2GetStringStatus(fmi2Component comp, const fmi2StatusKind s,
     if (c == NULL) return fmi2Error;
     LOG_ERROR(c, "fmi2GetStringStatus: status kind %d not provided", (int)s);
     return fmi2Error;
+}
+
+/* ------------------------------------------------------------------ model exchange */
+
+/* Checks an array argument of nx continuous states (or ni event indicators). */
+static int gc_check_size(gc_instance *c, const char *fn, const void *array, size_t n,
+                         size_t expected, const char *what) {
+    if (n != expected) {
+        LOG_ERROR(c, "%s: this FMU has %lu %s, got n=%lu", fn, (unsigned long)expected,
+                  what, (unsigned long)n);
+        return 1;
+    }
+    if (n > 0 && array == NULL) {
+        LOG_ERROR(c, "%s: array is NULL", fn);
+        return 1;
+    }
+    return 0;
+}
+
+fmi2Status fmi2SetTime(fmi2Component comp, fmi2Real time) {
+    gc_instance *c = (gc_instance *)comp;
+    if (gc_check_me(c, "fmi2SetTime", P_EVENT | P_CONT)) return fmi2Error;
+    if (!isfinite(time)) {
+        LOG_ERROR(c, "fmi2SetTime: time must be finite, got %g", time);
+        return fmi2Error;
+    }
+    c->s.time = time;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetContinuousStates(fmi2Component comp, const fmi2Real x[], size_t nx) {
+    gc_instance *c = (gc_instance *)comp;
+    size_t i;
+    if (gc_check_me(c, "fmi2SetContinuousStates", P_CONT)) return fmi2Error;
+    if (gc_check_size(c, "fmi2SetContinuousStates", x, nx, GC_NX, "continuous states"))
+        return fmi2Error;
+    for (i = 0; i < nx; i++) {
+        if (!isfinite(x[i])) {
+            LOG_ERROR(c, "fmi2SetContinuousStates: state %lu is not finite (%g) at t=%.17g",
+                      (unsigned long)i, x[i], c->s.time);
+            return fmi2Error;
+        }
+    }
+    for (i = 0; i < nx; i++) c->s.x[i] = x[i];
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetContinuousStates(fmi2Component comp, fmi2Real x[], size_t nx) {
+    gc_instance *c = (gc_instance *)comp;
+    double x0[ALLOC1(GC_NX)], d0[ALLOC1(GC_ND)];
+    const double *xc, *dc;
+    size_t i;
+    if (gc_check_me(c, "fmi2GetContinuousStates", P_ME_PHASES & ~P_INST)) return fmi2Error;
+    if (gc_check_size(c, "fmi2GetContinuousStates", x, nx, GC_NX, "continuous states"))
+        return fmi2Error;
+    if (gc_current_states(c, x0, d0, &xc, &dc)) {
+        LOG_ERROR(c, "fmi2GetContinuousStates: evaluation of the start values failed");
+        return fmi2Error;
+    }
+    for (i = 0; i < nx; i++) x[i] = xc[i];
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetDerivatives(fmi2Component comp, fmi2Real derivatives[], size_t nx) {
+    gc_instance *c = (gc_instance *)comp;
+    double x0[ALLOC1(GC_NX)], d0[ALLOC1(GC_ND)], dx[ALLOC1(GC_NX)] = {0.0};
+    const double *xc, *dc;
+    size_t i;
+    if (gc_check_me(c, "fmi2GetDerivatives", P_ME_PHASES & ~P_INST)) return fmi2Error;
+    if (gc_check_size(c, "fmi2GetDerivatives", derivatives, nx, GC_NX,
+                      "continuous states"))
+        return fmi2Error;
+    if (gc_current_states(c, x0, d0, &xc, &dc) ||
+        gc_eval_rhs(c, xc, dc, c->s.u, c->s.p, dx)) {
+        LOG_ERROR(c, "fmi2GetDerivatives: evaluation failed at t=%.17g", c->s.time);
+        return fmi2Error;
+    }
+    for (i = 0; i < nx; i++) derivatives[i] = dx[i];
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetEventIndicators(fmi2Component comp, fmi2Real eventIndicators[],
+                                  size_t ni) {
+    gc_instance *c = (gc_instance *)comp;
+    if (gc_check_me(c, "fmi2GetEventIndicators", P_ME_PHASES & ~P_INST)) return fmi2Error;
+    /* numberOfEventIndicators="0": nothing to return */
+    if (gc_check_size(c, "fmi2GetEventIndicators", eventIndicators, ni, 0,
+                      "event indicators"))
+        return fmi2Error;
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component comp, fmi2Real x_nominal[],
+                                             size_t nx) {
+    gc_instance *c = (gc_instance *)comp;
+    size_t i;
+    if (gc_check_me(c, "fmi2GetNominalsOfContinuousStates", P_ME_PHASES)) return fmi2Error;
+    if (gc_check_size(c, "fmi2GetNominalsOfContinuousStates", x_nominal, nx, GC_NX,
+                      "continuous states"))
+        return fmi2Error;
+    for (i = 0; i < nx; i++) x_nominal[i] = 1.0;
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterEventMode(fmi2Component comp) {
+    gc_instance *c = (gc_instance *)comp;
+    if (gc_check_me(c, "fmi2EnterEventMode", P_EVENT | P_CONT)) return fmi2Error;
+    c->s.phase = PHASE_EVENT;
+    return fmi2OK;
+}
+
+fmi2Status fmi2NewDiscreteStates(fmi2Component comp, fmi2EventInfo *eventInfo) {
+    gc_instance *c = (gc_instance *)comp;
+    if (gc_check_me(c, "fmi2NewDiscreteStates", P_EVENT)) return fmi2Error;
+    if (eventInfo == NULL) {
+        LOG_ERROR(c, "fmi2NewDiscreteStates: eventInfo is NULL");
+        return fmi2Error;
+    }
+    /* no discrete states, no time events: nothing ever changes at an event */
+    eventInfo->newDiscreteStatesNeeded = fmi2False;
+    eventInfo->terminateSimulation = fmi2False;
+    eventInfo->nominalsOfContinuousStatesChanged = fmi2False;
+    eventInfo->valuesOfContinuousStatesChanged = fmi2False;
+    eventInfo->nextEventTimeDefined = fmi2False;
+    eventInfo->nextEventTime = 0.0;
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterContinuousTimeMode(fmi2Component comp) {
+    gc_instance *c = (gc_instance *)comp;
+    if (gc_check_me(c, "fmi2EnterContinuousTimeMode", P_EVENT)) return fmi2Error;
+    c->s.phase = PHASE_CONTINUOUS;
+    return fmi2OK;
+}
+
+fmi2Status fmi2CompletedIntegratorStep(fmi2Component comp,
+                                       fmi2Boolean noSetFMUStatePriorToCurrentPoint,
+                                       fmi2Boolean *enterEventMode,
+                                       fmi2Boolean *terminateSimulation) {
+    gc_instance *c = (gc_instance *)comp;
+    (void)noSetFMUStatePriorToCurrentPoint;
+    if (gc_check_me(c, "fmi2CompletedIntegratorStep", P_CONT)) return fmi2Error;
+    if (enterEventMode == NULL || terminateSimulation == NULL) {
+        LOG_ERROR(c, "fmi2CompletedIntegratorStep: NULL output pointer");
+        return fmi2Error;
+    }
+    *enterEventMode = fmi2False; /* no step events */
+    *terminateSimulation = fmi2False;
+    return fmi2OK;
 }

@@ -192,3 +192,4 @@ def test_fmu_with_garbage_binary_is_an_error_not_a_crash(tmp_path, capsys, built
     assert len(err.strip().splitlines()) == 1
     meta = json.loads((tmp_path / "out" / "metadata.json").read_text())
     assert meta["status"] == "invalid" and "cannot load" in meta["error"]
+    assert Path.cwd().is_dir()  # fmpy's failed load must not leave us in a deleted folder

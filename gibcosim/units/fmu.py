@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import ctypes
 import hashlib
+import os
 import platform
 import shutil
 import sys
@@ -209,13 +210,19 @@ class FmuCommon:
         """Extract the archive and instantiate the FMU (native code is loaded here)."""
         import fmpy
 
+        # fmpy changes the working directory to the binary's folder and, when loading
+        # fails, does not change it back; that folder is deleted below, which would break
+        # every later os.getcwd() in the process
+        cwd = os.getcwd()
         try:
             self._tmpdir = tempfile.mkdtemp(prefix=f"gibcosim-{self.name}-")
             fmpy.extract(str(self.path), self._tmpdir)
             self._instantiate()
         except Exception as exc:
+            os.chdir(cwd)
             self._cleanup()
             raise InvalidInputError(f"{self.path}: cannot load the FMU binary ({type(exc).__name__}: {exc})") from None
+        os.chdir(cwd)
 
     def _setup(self, start_time: float, stop_time: float | None) -> None:
         self._start, self._stop = start_time, stop_time

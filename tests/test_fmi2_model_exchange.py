@@ -31,10 +31,6 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (
     FMU2Model,
     FMU2Slave,
-    fmi2CallbackAllocateMemoryTYPE,
-    fmi2CallbackFreeMemoryTYPE,
-    fmi2CallbackFunctions,
-    fmi2CallbackLoggerTYPE,
     fmi2Component,
     fmi2Real,
 )
@@ -47,6 +43,7 @@ from gibcosim.units.base import Unit
 from gibcosim.units.fmu import FmuUnit
 from gibcosim.units.fmu_me import FmuModelExchangeUnit
 from gibcosim.units.pid import PidController
+from fmu_helpers import Logged, extract_all
 
 STOP = 60.0
 STATES = ("x", "y", "psi", "u", "v", "r")
@@ -97,34 +94,10 @@ def check_matches(got: np.ndarray, ref: np.ndarray, tol: float, label: str) -> N
         pytest.fail(f"{label}: {worst} deviates by {dev[worst]:.2e} of its range (tolerance {tol:g})")
 
 
-class Logged:
-    """FMI 2.0 callbacks that record the FMU's log messages."""
-
-    def __init__(self) -> None:
-        self.messages: list[tuple[int, str]] = []
-
-        def log(env, instance, status, category, message):
-            self.messages.append((status, message.decode()))
-
-        self.callbacks = fmi2CallbackFunctions()
-        self.callbacks.logger = fmi2CallbackLoggerTYPE(log)
-        self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(fmpy.calloc)
-        self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(fmpy.free)
-
-    def last(self) -> str:
-        """The most recent message ('' if none)."""
-        return self.messages[-1][1] if self.messages else ""
-
-
 @pytest.fixture(scope="module")
 def unzipped(built_fmus: dict[str, Path], tmp_path_factory: pytest.TempPathFactory) -> dict:
     """Model name -> (model description, extraction directory)."""
-    out = {}
-    for name in ("vessel", "constant_disturbance", "gauss_markov"):
-        target = tmp_path_factory.mktemp(name)
-        fmpy.extract(str(built_fmus[name]), unzipdir=str(target))
-        out[name] = (fmpy.read_model_description(str(built_fmus[name])), str(target))
-    return out
+    return extract_all({n: built_fmus[n] for n in ('vessel', 'constant_disturbance', 'gauss_markov')}, tmp_path_factory)
 
 
 def open_model(unzipped: dict, name: str, log: Logged) -> tuple[FMU2Model, dict[str, int]]:

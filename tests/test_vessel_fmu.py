@@ -11,12 +11,9 @@ import pytest
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (
     FMU2Slave,
-    fmi2CallbackAllocateMemoryTYPE,
-    fmi2CallbackFreeMemoryTYPE,
-    fmi2CallbackFunctions,
-    fmi2CallbackLoggerTYPE,
 )
 from fmpy.validation import validate_fmu
+from fmu_helpers import Logged, extract_all
 from scipy.integrate import solve_ivp
 
 STATES = ["x", "y", "psi", "u", "v", "r"]
@@ -25,32 +22,10 @@ M_PAPER = np.diag([5.3122e6, 8.2831e6, 3.7454e9])
 D_PAPER = np.array([[5.0242e4, 0, 0], [0, 2.7229e5, -4.3933e6], [0, -4.3933e6, 4.1894e8]])
 
 
-class Logged:
-    """FMI callbacks that record the FMU's log messages."""
-
-    def __init__(self) -> None:
-        self.messages: list[tuple[int, str]] = []
-
-        def log(env, instance, status, category, message):  # noqa: ANN001
-            self.messages.append((status, message.decode()))
-
-        self.callbacks = fmi2CallbackFunctions()
-        self.callbacks.logger = fmi2CallbackLoggerTYPE(log)
-        self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(fmpy.calloc)
-        self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(fmpy.free)
-
-    def last(self) -> str:
-        return self.messages[-1][1] if self.messages else ""
-
-
 @pytest.fixture(scope="module")
 def unzipped(built_fmus: dict[str, Path], tmp_path_factory: pytest.TempPathFactory) -> dict:
-    out = {}
-    for name, path in built_fmus.items():
-        target = tmp_path_factory.mktemp(name)
-        fmpy.extract(str(path), unzipdir=str(target))
-        out[name] = (fmpy.read_model_description(str(path)), str(target))
-    return out
+    """Model name -> (model description, extraction directory)."""
+    return extract_all(built_fmus, tmp_path_factory)
 
 
 def open_slave(unzipped: dict, name: str, instance: str = "inst", log: Logged | None = None,

@@ -43,7 +43,7 @@ from gibcosim.units.base import Unit
 from gibcosim.units.fmu import FmuUnit
 from gibcosim.units.fmu_me import FmuModelExchangeUnit
 from gibcosim.units.pid import PidController
-from fmu_helpers import Logged, extract_all
+from fmu_helpers import Logged, extract_all  # tests/fmu_helpers.py
 
 STOP = 60.0
 STATES = ("x", "y", "psi", "u", "v", "r")

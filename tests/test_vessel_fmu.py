@@ -13,8 +13,8 @@ from fmpy.fmi2 import (
     FMU2Slave,
 )
 from fmpy.validation import validate_fmu
-from fmu_helpers import Logged, extract_all
 from scipy.integrate import solve_ivp
+from fmu_helpers import Logged, extract_all  # tests/fmu_helpers.py
 
 STATES = ["x", "y", "psi", "u", "v", "r"]
 INPUTS = ["tau_X", "tau_Y", "tau_N", "Delta_X", "Delta_Y", "Delta_N"]

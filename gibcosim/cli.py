@@ -153,6 +153,9 @@ def main(argv: list[str] | None = None) -> int:
             traceback.print_exc()
         print(f"gibcosim: run failed: {exc}", file=sys.stderr)
         return EXIT_FAILED
+    except BrokenPipeError:  # output piped into e.g. `head`: not an error of ours
+        sys.stderr.close()
+        return EXIT_OK
     except KeyboardInterrupt:
         print("gibcosim: interrupted", file=sys.stderr)
         return EXIT_FAILED

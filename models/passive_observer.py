@@ -67,11 +67,12 @@ def build_model() -> Model:
         for j in range(3):
             mass[i, j] = m.parameter(f"M{i + 1}{j + 1}", _VESSEL.M_DEFAULT[i][j],
                                      unit=_VESSEL._M_UNITS[i][j],
-                                     description=f"model mass matrix, entry ({i + 1},{j + 1})")
+                                     description=f"model mass matrix, entry ({i + 1},{j + 1})",
+                                     minimum=0.0 if i == j else None)
             damp[i, j] = m.parameter(f"D{i + 1}{j + 1}", _VESSEL.D_DEFAULT[i][j],
                                      unit=_VESSEL._D_UNITS[i][j],
                                      description=f"model damping matrix, entry "
-                                                 f"({i + 1},{j + 1})")
+                                                 f"({i + 1},{j + 1})", minimum=0.0 if i == j else None)
     w0 = m.parameter("omega0", 0.7, unit="rad/s", description="wave-model peak frequency")
     lam = m.parameter("lambda_w", 0.1, unit="1", description="wave-model damping ratio")
     zeta_n = m.parameter("zeta_n", 1.0, unit="1", description="notch damping ratio")

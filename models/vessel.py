@@ -91,24 +91,26 @@ def build_model() -> Model:
     damp = ca.SX(3, 3)
     for i in range(3):
         for j in range(3):
+            # a diagonal entry below zero is a sign error in the input, not a vessel
+            diagonal_min = 0.0 if i == j else None
             mass[i, j] = m.parameter(f"M{i + 1}{j + 1}", M_DEFAULT[i][j], unit=_M_UNITS[i][j],
                                      description=f"mass matrix incl. added mass, entry "
-                                                 f"({i + 1},{j + 1})")
+                                                 f"({i + 1},{j + 1})", minimum=diagonal_min)
             damp[i, j] = m.parameter(f"D{i + 1}{j + 1}", D_DEFAULT[i][j], unit=_D_UNITS[i][j],
                                      description=f"linear damping matrix, entry "
-                                                 f"({i + 1},{j + 1})")
+                                                 f"({i + 1},{j + 1})", minimum=diagonal_min)
     mass_scale = m.parameter("mass_scale", 1.0, unit="1",
                              description="factor on the whole mass matrix M (rigid body + added "
-                                         "mass); plant mismatch, 1 = eq. 41")
+                                         "mass); plant mismatch, 1 = eq. 41", minimum=0.0)
     damping_scale = m.parameter("damping_scale", 1.0, unit="1",
                                 description="factor on the linear damping matrix D; plant "
-                                            "mismatch, 1 = eq. 41")
+                                            "mismatch, 1 = eq. 41", minimum=0.0)
     quad = ca.vertcat(*(m.parameter(f"Dq_{c}", 0.0, unit=u, description=f"quadratic damping "
-                                    f"coefficient, {d} (force = Dq |v_r| v_r); 0 = none")
+                                    f"coefficient, {d} (force = Dq |v_r| v_r); 0 = none", minimum=0.0)
                         for c, u, d in (("X", "kg/m", "surge"), ("Y", "kg/m", "sway"),
                                         ("N", "kg.m2", "yaw"))))
     cubic = ca.vertcat(*(m.parameter(f"Dc_{c}", 0.0, unit=u, description=f"cubic damping "
-                                     f"coefficient, {d} (force = Dc v_r^3); 0 = none")
+                                     f"coefficient, {d} (force = Dc v_r^3); 0 = none", minimum=0.0)
                          for c, u, d in (("X", "kg.s/m2", "surge"), ("Y", "kg.s/m2", "sway"),
                                          ("N", "kg.m2.s", "yaw"))))
     psi = s["psi"]

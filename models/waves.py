@@ -96,19 +96,19 @@ def build_model() -> Model:
     x = m.input("x", unit="m", description="vessel north position")
     y = m.input("y", unit="m", description="vessel east position")
     psi = m.input("psi", unit="rad", description="vessel heading")
-    hs = m.parameter("Hs", 3.0, unit="m", description="significant wave height")
-    tp = m.parameter("Tp", 10.0, unit="s", description="peak period")
+    hs = m.parameter("Hs", 3.0, unit="m", description="significant wave height", minimum=0.0)
+    tp = m.parameter("Tp", 10.0, unit="s", description="peak period", minimum=0.0)
     gamma = m.parameter("gamma", 3.3, unit="1", description="JONSWAP peak enhancement "
-                                                            "(1 = Pierson-Moskowitz)")
+                                                            "(1 = Pierson-Moskowitz)", minimum=1.0)
     beta = m.parameter("direction", 0.0, unit="rad",
                        description="direction the waves travel towards, from north "
                                    "towards east")
     ramp_time = m.parameter("ramp_time", 20.0, unit="s", description="half-cosine ramp-up")
     w_lo = m.parameter("omega_lo", 0.6, unit="1", description="lowest frequency / omega_p")
     w_hi = m.parameter("omega_hi", 4.0, unit="1", description="highest frequency / omega_p")
-    length = m.parameter("L", 76.2, unit="m", description="hull length")
-    beam = m.parameter("B", 18.8, unit="m", description="hull beam")
-    draft = m.parameter("T", 6.0, unit="m", description="hull draft")
+    length = m.parameter("L", 76.2, unit="m", description="hull length", minimum=0.0)
+    beam = m.parameter("B", 18.8, unit="m", description="hull beam", minimum=0.0)
+    draft = m.parameter("T", 6.0, unit="m", description="hull draft", minimum=0.0)
     clock = m.state("clock", unit="s", start_param="t0",
                     description="absolute time (set t0 to the start time if it is not 0)")
     m.ode(clock, 1.0)

@@ -60,7 +60,8 @@ def build_model() -> Model:
     psi = m.input("psi", unit="rad", description="vessel heading")
     u = m.input("u", unit="m/s", description="vessel surge velocity")
     v = m.input("v", unit="m/s", description="vessel sway velocity")
-    mean = m.parameter("U", 10.0, unit="m/s", description="1-hour mean wind speed at 10 m")
+    mean = m.parameter("U", 10.0, unit="m/s", description="1-hour mean wind speed at 10 m",
+                       minimum=0.0)
     beta = m.parameter("direction", 0.0, unit="rad",
                        description="direction the wind blows towards, from north towards east")
     ramp_time = m.parameter("ramp_time", 20.0, unit="s", description="half-cosine ramp-up")

@@ -7,11 +7,13 @@ from pathlib import Path
 
 import casadi as ca
 import fmpy
+import fmpy.validation
 import pytest
 
 from gibcosim.errors import BuildError, InvalidInputError, ModelDefinitionError
 from gibcosim.export import Model, build_models, ensure_fmu, export_fmu, fmu_info
 from gibcosim.export import fmu as fmu_module
+from gibcosim.fmi.inspect import variable_table
 
 
 @pytest.fixture
@@ -79,6 +81,28 @@ def test_non_finite_parameter_rejected() -> None:
     m = Model("bad")
     with pytest.raises(ModelDefinitionError, match="finite"):
         m.parameter("p", float("nan"))
+
+
+def test_parameter_default_outside_its_range_rejected() -> None:
+    m = Model("bad")
+    with pytest.raises(ModelDefinitionError, match="outside its range"):
+        m.parameter("mass", -1.0, unit="kg", minimum=0.0)
+
+
+def test_parameter_range_in_the_model_description_and_table(tmp_path: Path) -> None:
+    """min/max reach the model description, fmpy's validation accepts them, and gibcosim's
+    variable table (what the loader checks scenario values against) reads them back."""
+    m = Model("ranged")
+    x = m.state("x", unit="m", start_param="x0")
+    k = m.parameter("k", 1.0, unit="1/s", minimum=0.0, maximum=10.0)
+    m.ode(x, -k * x)
+    m.output("x", x, unit="m")
+    path = export_fmu(m, tmp_path / "ranged.fmu")
+    assert fmpy.validation.validate_fmu(str(path)) == []
+    md = fmpy.read_model_description(str(path))
+    table = {v.name: v for v in variable_table(md)[0]}
+    assert (table["k"].minimum, table["k"].maximum) == (0.0, 10.0)
+    assert (table["x0"].minimum, table["x0"].maximum) == (None, None)
 
 
 def test_undeclared_symbol_rejected_before_compiling(tmp_path: Path, no_compile: list) -> None:

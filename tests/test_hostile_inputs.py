@@ -351,3 +351,36 @@ def test_fmu_that_expands_past_the_limit_is_refused_before_extraction(tmp_path, 
     assert main(["validate", str(_write(tmp_path, text))]) == 2
     err = capsys.readouterr().err
     assert "expands to 2 MiB, more than the 1 MiB an FMU may take" in err and len(err.strip().splitlines()) == 1
+
+
+# FMU-declared ranges: the vessel declares min = 0 on the diagonal of M and D (models/vessel.py)
+RANGE_CASES = [
+    ("parameter", "    parameters: {x0: 10, M11: -5.3e6 kg}\n", "units.vessel.parameters.M11",
+     "M11 = -5.3e+06 kg is outside the range the unit declares, [0, inf] kg"),
+    ("scaled_parameter", "    parameters: {x0: 10, mass_scale: -1}\n", "units.vessel.parameters.mass_scale",
+     "mass_scale = -1 is outside the range the unit declares, [0, inf]"),
+    ("quadratic_damping", "    parameters: {Dq_X: -3}\n", "units.vessel.parameters.Dq_X",
+     "Dq_X = -3 kg/m is outside the range the unit declares, [0, inf] kg/m"),
+]
+
+
+@pytest.mark.parametrize("case,tail,ypath,words", RANGE_CASES, ids=[c[0] for c in RANGE_CASES])
+def test_value_outside_the_fmu_declared_range_is_refused(tmp_path, capsys, built_fmus, case, tail, ypath, words):
+    text = (f"name: r\ntime: {{start: 0, stop: 2, step: 0.1}}\nunits:\n  vessel:\n"
+            f"    fmu: {built_fmus['vessel']}\n" + tail)
+    path = _write(tmp_path, text)
+    for command in ("validate", "run"):
+        args = [command, str(path)] + (["-o", str(tmp_path / "out"), "-q", "--no-plots"] if command == "run" else [])
+        assert main(args) == 2
+        err = capsys.readouterr().err
+        assert "Traceback" not in err and len(err.strip().splitlines()) == 1, err
+        assert f"at '{ypath}'" in err and words in err, err
+    assert not (tmp_path / "out").exists()
+
+
+def test_values_inside_the_declared_range_and_off_diagonal_entries_run(tmp_path, capsys, built_fmus):
+    """The bound is on the diagonal only (coupling terms may be negative), and 0 is inside it."""
+    text = (f"name: r\ntime: {{start: 0, stop: 1, step: 0.1}}\nunits:\n  vessel:\n"
+            f"    fmu: {built_fmus['vessel']}\n    parameters: {{x0: 10, M23: -2e5 kg.m, Dq_X: 0}}\n")
+    assert main(["run", str(_write(tmp_path, text)), "-o", str(tmp_path / "out"), "-q", "--no-plots"]) == 0, \
+        capsys.readouterr().err

@@ -87,6 +87,8 @@ class Variable:
         FMI type name ("Real", "Integer", "Boolean", "Enumeration", FMI 3.0's "Int8" …);
         :data:`VALUE_KINDS` says which types may be connected. Integer and Boolean values
         are carried exactly as float64 (integers up to 2**53).
+    minimum, maximum : float or None
+        The declared range (FMI ``min``/``max``, inclusive); None where none is declared.
     """
 
     name: str
@@ -97,6 +99,8 @@ class Variable:
     start: float = 0.0
     description: str = ""
     type: str = "Real"
+    minimum: float | None = None
+    maximum: float | None = None
 
 
 class Phase(enum.Enum):

@@ -94,6 +94,8 @@ class _Param:
     unit: str
     description: str
     symbol: ca.SX
+    minimum: float | None = None
+    maximum: float | None = None
 
 
 def fmi_headers_dir() -> Path:
@@ -260,7 +262,8 @@ def _fmu_parameters(model: Model, max_step_default: float) -> list[_Param]:
             params.append(_Param("seed", float(cfg.seed), "1",
                                  "seed of the random-number generator "
                                  "(integer value in [0, 2^53))", ca.SX.sym("seed")))
-    params += [_Param(p.name, p.value, p.unit, p.description, p.symbol)
+    params += [_Param(p.name, p.value, p.unit, p.description, p.symbol,
+                      getattr(p, "minimum", None), getattr(p, "maximum", None))
                for p in model.parameters]
     return params
 
@@ -558,6 +561,7 @@ def _model_description(model: Model, params: list[_Param], guid: str,
         "stepSize": _fmt(model.step_size),
     })
 
+    ranges = {q.name: (q.minimum, q.maximum) for q in params}
     mv = ET.SubElement(root, "ModelVariables")
     for vr, (name, causality, variability, initial, start, unit, desc, of) \
             in enumerate(variables):
@@ -569,6 +573,9 @@ def _model_description(model: Model, params: list[_Param], guid: str,
             attrs["initial"] = initial
         sv = ET.SubElement(mv, "ScalarVariable", attrs)
         real = {"unit": unit} if unit is not None else {}
+        for key, bound in zip(("min", "max"), ranges.get(name, (None, None))):
+            if bound is not None:
+                real[key] = _fmt(bound)
         if start is not None:
             real["start"] = _fmt(start)
         if of is not None:

@@ -86,6 +86,8 @@ class Variable:
         Output expression, or ODE/update right-hand side of a state.
     start_param : str or None
         For states: name of the parameter holding the start value.
+    minimum, maximum : float or None
+        For parameters: the declared range (FMI ``min``/``max``, inclusive), or None.
     """
 
     name: str
@@ -96,6 +98,8 @@ class Variable:
     value: float = 0.0
     expr: ca.SX | None = None
     start_param: str | None = None
+    minimum: float | None = None
+    maximum: float | None = None
 
 
 @dataclass
@@ -219,7 +223,8 @@ class Model:
         return sym
 
     def parameter(self, name: str, value: float, unit: str = "1",
-                  description: str = "") -> ca.SX:
+                  description: str = "", minimum: float | None = None,
+                  maximum: float | None = None) -> ca.SX:
         """Declare a parameter (FMI causality ``parameter``, variability ``fixed``).
 
         Parameters
@@ -232,6 +237,9 @@ class Model:
             Unit.
         description : str
             Free text.
+        minimum, maximum : float, optional
+            Physically meaningful range (inclusive), written to the model description as
+            ``min``/``max``: a scenario setting a value outside it is refused when loaded.
 
         Returns
         -------
@@ -241,9 +249,15 @@ class Model:
         self._check_name(name, "parameter")
         self._check_unit(unit, name)
         self._check_value(value, name)
+        for bound in (minimum, maximum):
+            if bound is not None:
+                self._check_value(bound, f"{name} (range)")
+        if (minimum is not None and value < minimum) or (maximum is not None and value > maximum):
+            raise ModelDefinitionError(f"model '{self.name}': default {value!r} of '{name}' lies "
+                                       f"outside its range [{minimum}, {maximum}]")
         sym = ca.SX.sym(name)
         self.parameters.append(Variable(name, "parameter", unit, description, sym,
-                                        float(value)))
+                                        float(value), minimum=minimum, maximum=maximum))
         return sym
 
     def gaussian_noise(self, name: str, description: str = "") -> ca.SX:

@@ -170,6 +170,22 @@ def _unit_of(sv: Any) -> str:
     return getattr(sv, "unit", None) or (declared.unit if declared is not None else "") or ""
 
 
+def _bound(sv: Any, key: str) -> float | None:
+    """The declared ``min`` or ``max`` of a variable (or of its declared type) as float; None if
+    absent or not a number (an unusable bound is not enforced rather than guessed)."""
+    declared = getattr(sv, "declaredType", None)
+    text = getattr(sv, key, None)
+    if text in (None, "") and declared is not None:
+        text = getattr(declared, key, None)
+    if text in (None, ""):
+        return None
+    try:
+        value = float(text)
+    except (TypeError, ValueError):
+        return None
+    return value if np.isfinite(value) else None
+
+
 def _start_value(sv: Any) -> float:
     """The start value as float64 (booleans 1.0 / 0.0); 0.0 when none is declared."""
     start = sv.start
@@ -241,7 +257,7 @@ def variable_table(md: Any) -> tuple[list[Variable], dict[int, tuple[str, int, i
             ref, next_ref = next_ref, next_ref + 1
         fmu_refs[ref] = (sv.type, int(sv.valueReference), 0, 1)
         table.append(Variable(sv.name, ref, causality, variability, _unit_of(sv), start,
-                              sv.description or "", sv.type))
+                              sv.description or "", sv.type, _bound(sv, "min"), _bound(sv, "max")))
     return table, fmu_refs
 
 

@@ -41,6 +41,12 @@ InterfaceTable = Mapping[str, Mapping[str, str]]
 _ROLES = {"input": Causality.INPUT, "output": Causality.OUTPUT, "parameter": Causality.PARAMETER}
 
 
+
+def _converted_range(v: Variable, factor: float, offset: float) -> tuple[float | None, float | None]:
+    """The FMU variable's declared range in the interface's unit (a negative factor swaps the ends)."""
+    lo, hi = (None if b is None else factor * b + offset for b in (v.minimum, v.maximum))
+    return (hi, lo) if factor < 0 else (lo, hi)
+
 class _Interface:
     """An interface table resolved into lookups (unit and causality by name)."""
 
@@ -221,7 +227,8 @@ class MappedUnit(Unit):
                 raise InvalidInputError(f"unit '{self.name}': conversion given for '{iface}', which is not a "
                                         "variable of the mapped unit")
         self._vars = tuple(Variable(n, i, v.causality, v.variability, unit,
-                                    factor * v.start + offset, v.description, v.type)
+                                    factor * v.start + offset, v.description, v.type,
+                                    *_converted_range(v, factor, offset))
                            for i, (n, v, factor, offset, unit) in enumerate(exposed))
         self._inner_vr = np.array([v.vr for _n, v, _f, _o, _u in exposed], dtype=np.int64)
         self._factor = np.array([f for *_x, f, _o, _u in exposed], dtype=float)

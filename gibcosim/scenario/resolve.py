@@ -285,9 +285,19 @@ def _value(spec: ScenarioSpec, raw: Any, var: Variable, ypath: str) -> float:
         except QuantityError:
             expected = None  # a unit we do not know: convert to SI, unchecked
     try:
-        return parse_quantity(raw, expected)
+        value = parse_quantity(raw, expected)
     except QuantityError as exc:
         raise spec.error(ypath, f"{var.name}: {exc}") from None
+    # FMI: a value set outside the declared [min, max] is invalid; refuse it here, named, rather
+    # than let the FMU run a negative mass or fail somewhere later
+    below = var.minimum is not None and value < var.minimum
+    if below or (var.maximum is not None and value > var.maximum):
+        lo = "-inf" if var.minimum is None else f"{var.minimum:g}"
+        hi = "inf" if var.maximum is None else f"{var.maximum:g}"
+        unit = f" {var.unit}" if var.unit and var.unit != "1" else ""
+        raise spec.error(ypath, f"{var.name} = {value:g}{unit} is outside the range the unit declares, "
+                                f"[{lo}, {hi}]{unit}")
+    return value
 
 
 def _fmu_initial(unit: Unit, name: str) -> str | None:

@@ -1,14 +1,25 @@
-"""Cost of the NN law's generated C alone (no FMU wrapper, no Python copies).
+"""Cost of the NN law's C alone (no FMU wrapper, no Python copies).
 
-Generates ``out`` and ``step`` of the NN backstepping law of
-``scenarios/nn_constant_disturbance.yaml`` with CasADi, compiles each with three flag
-sets and times 200 calls through ``Function.buffer()`` (zero-copy). Compare with
-``bench_controllers.py`` (the whole compiled FMU step). Run from the repository root:
-``python benchmarks/profile_nn_law.py``.
+Builds the step-map model of the NN backstepping unit of
+``scenarios/nn_constant_disturbance.yaml`` as the exporter does, generates its C with
+CasADi, compiles it with the kernel ``gibcosim/control/laws/kron_kernel.c`` under three
+flag sets and times, per call (best of 5 × 200 calls, through ctypes, ~0.3 µs of which
+is the call itself):
+
+- ``out``: the output map the FMU calls (generated code calling the kernel's output
+  pass);
+- ``update``: the FMU's discrete update ``gibcosim_kron_update`` (the generated CasADi
+  part, then the kernel's update pass written straight into the next state);
+- ``update via CasADi``: the same step as CasADi generates it from ``step`` (the
+  kernel's result lands in a work vector and is copied: what ``update_symbol`` avoids).
+
+Compare with ``bench_controllers.py`` (the whole compiled FMU step). Run from the
+repository root: ``python benchmarks/profile_nn_law.py``.
 """
 
 from __future__ import annotations
 
+import ctypes
 import subprocess
 import tempfile
 import time
@@ -17,40 +28,74 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from gibcosim.control.laws.nn import nn_maps
+from gibcosim.control.laws.nn import nn_model
 from gibcosim.scenario.loader import load_scenario
 
 FLAGS = {"-O2": ["-O2"],
          "-O3 reassociate": ["-O3", "-fassociative-math", "-fno-signed-zeros", "-fno-trapping-math"],
          "+ -march=native": ["-O3", "-march=native", "-fassociative-math", "-fno-signed-zeros",
                              "-fno-trapping-math"]}
+PTRS = ctypes.c_void_p * 16
+
+
+def _timer(fn: ctypes._CFuncPtr, args: list[np.ndarray], result: np.ndarray, n_w: int):
+    """A zero-argument callable running ``fn(args) -> result`` with fixed buffers."""
+    arg = PTRS(*[a.ctypes.data for a in args])
+    res = PTRS(result.ctypes.data)
+    iw = (ctypes.c_longlong * 64)()
+    w = np.zeros(n_w)
+    fn.restype = ctypes.c_int
+
+    def call() -> None:
+        if fn(arg, res, iw, w.ctypes.data_as(ctypes.c_void_p), 0):
+            raise RuntimeError("evaluation failed")
+    return call
+
+
+def _best_us(call, calls: int) -> float:
+    call()
+    best = float("inf")
+    for _ in range(5):
+        t0 = time.perf_counter()
+        for _ in range(calls):
+            call()
+        best = min(best, (time.perf_counter() - t0) / calls)
+    return best * 1e6
 
 
 def main(calls: int = 200) -> None:
-    unit = load_scenario("scenarios/nn_constant_disturbance.yaml").units["controller"]
-    out, step, _ = nn_maps(unit)
+    scen = load_scenario("scenarios/nn_constant_disturbance.yaml")
+    unit = scen.units["controller"]
+    model = nn_model(unit, "nn_profile", 0.1)
+    functions = model.functions([ca.MX.sym("sample_period")])
+    rng = np.random.default_rng(0)
+    nd = len(model.discrete_states)
+    p = np.concatenate([[0.1], [v.value for v in model.parameters]])
+    d = np.asarray(model.start_fn(p[1:])).ravel()
+    u = np.array([5, 5, 0.05, -0.1, 0, 0, 0, 0, 0]) + rng.uniform(-1, 1, 9) * 0.1
+    x, xi, delta = np.zeros(1), np.zeros(1), np.array([0.1])
+    n_w = max(f.sz_w() for f in functions.values()) + 16
     with tempfile.TemporaryDirectory() as tmp:
-        for fn in (out, step):
-            cg = ca.CodeGenerator(f"{fn.name()}.c")
-            cg.add(fn)
-            cg.generate(tmp + "/")
-            for label, flags in FLAGS.items():
-                so = Path(tmp) / f"{fn.name()}_{len(flags)}.so"
-                subprocess.run(["gcc", *flags, "-fPIC", "-shared", f"{tmp}/{fn.name()}.c", "-o", str(so)],
-                               check=True)
-                f = ca.external(fn.name(), str(so))
-                args = [np.zeros(f.nnz_in(i)) for i in range(f.n_in())]
-                res = [np.zeros(f.nnz_out(i)) for i in range(f.n_out())]
-                buf, evaluate = f.buffer()
-                for i, a in enumerate(args):
-                    buf.set_arg(i, memoryview(a))
-                for i, r in enumerate(res):
-                    buf.set_res(i, memoryview(r))
-                evaluate()
-                t0 = time.perf_counter()
-                for _ in range(calls):
-                    evaluate()
-                print(f"{fn.name():16s} {label:18s} {(time.perf_counter() - t0) / calls * 1e6:8.1f} µs")
+        cg = ca.CodeGenerator("model_cg.c", {"with_header": True})
+        for f in functions.values():
+            cg.add(f)
+        cg.generate(tmp + "/")
+        for name, text in model.extra_sources.items():
+            (Path(tmp) / name).write_text(text)
+        for label, flags in FLAGS.items():
+            so = Path(tmp) / f"law_{len(flags)}.so"
+            subprocess.run(["gcc", *flags, "-std=c99", "-fPIC", "-shared", "-I.", "-o", so.name,
+                            "model_cg.c", "kron_kernel.c", "-lm"], check=True, cwd=tmp)
+            lib = ctypes.CDLL(str(so))
+            y = np.zeros(len(model.outputs))
+            d_next = np.zeros(nd)
+            rows = {"out": _timer(lib.nn_profile_out, [x, d, u, p], y, n_w),
+                    "update": _timer(getattr(lib, model.update_symbol),
+                                     [x, d, u, p, xi, delta], d_next, n_w),
+                    "update via CasADi": _timer(lib.nn_profile_update,
+                                                [x, d, u, p, xi, delta], d_next, n_w)}
+            for row, call in rows.items():
+                print(f"{row:18s} {label:18s} {_best_us(call, calls):8.1f} µs")
 
 
 if __name__ == "__main__":

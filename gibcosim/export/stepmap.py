@@ -35,6 +35,8 @@ import hashlib
 import math
 import os
 import re
+import subprocess
+import tempfile
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -42,7 +44,7 @@ from typing import Any
 
 import casadi as ca
 
-from gibcosim.errors import ModelDefinitionError
+from gibcosim.errors import BuildError, ModelDefinitionError
 from gibcosim.export.model import (
     _C_KEYWORDS,
     NAME_PATTERN,
@@ -97,6 +99,19 @@ class StepMapModel:
     start_fn: ca.Function | None = None
     #: Compiler flags added to the exporter's (e.g. :data:`REASSOCIATE` for long sums).
     extra_cflags: tuple[str, ...] = ()
+    #: Hand-written C travelling with the generated code: file name -> text. The ``.c``
+    #: files are compiled into the FMU (e.g. a kernel the maps call as CasADi external
+    #: functions, see :func:`load_externals`); headers are only copied.
+    extra_sources: dict[str, str] = field(default_factory=dict)
+    #: Further CasADi functions ``(u, d, p, h) -> ...`` generated beside the maps, each
+    #: under its key as C name and with the wrapper's update signature
+    #: ``(x, d, u, p, xi, delta)``, for the hand-written C to call.
+    extra_maps: dict[str, ca.Function] = field(default_factory=dict)
+    #: C function (in :attr:`extra_sources`) that the wrapper calls as the discrete
+    #: update instead of the one generated from ``step``: same signature and result,
+    #: e.g. to write a large next state in place rather than through a CasADi work
+    #: vector. ``step`` stays the definition (tests, dependencies).
+    update_symbol: str | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not NAME_PATTERN.match(self.name) \
@@ -204,6 +219,23 @@ class StepMapModel:
         if nd == 0:
             raise ModelDefinitionError(
                 f"model '{self.name}': a step map needs at least one state element")
+        for cname, fn in self.extra_maps.items():
+            if not isinstance(cname, str) or not NAME_PATTERN.match(cname) \
+                    or cname in _C_KEYWORDS:
+                raise ModelDefinitionError(
+                    f"model '{self.name}': extra map name {cname!r} is not a C identifier")
+            if not isinstance(fn, ca.Function) or fn.n_out() != 1:
+                raise ModelDefinitionError(
+                    f"model '{self.name}': extra map '{cname}' must be a casadi.Function "
+                    "with one output")
+            self._check_fn(fn, f"extra map '{cname}'", [nu, nd, n_p, 1],
+                           [fn.size1_out(0) * fn.size2_out(0)])
+        if self.update_symbol is not None and (
+                not NAME_PATTERN.match(self.update_symbol)
+                or not any(n.endswith(".c") for n in self.extra_sources)):
+            raise ModelDefinitionError(
+                f"model '{self.name}': update_symbol {self.update_symbol!r} needs to be a C "
+                "identifier defined in one of extra_sources (.c)")
 
     def functions(self, builtin: list[ca.SX]) -> dict[str, ca.Function]:
         """The wrapper's functions ``init, out, update`` around the step map.
@@ -230,14 +262,19 @@ class StepMapModel:
         p = p_all[nb:]
         d0 = self.start_fn(p) if self.start_fn is not None else ca.MX.zeros(nd)
         n = self.name
-        return {
+        update_args = [x, d, u, p_all, xi, delta]
+        update_names = ["x", "d", "u", "p", "xi", "delta"]
+        functions = {
             "init": ca.Function(f"{n}_init", [p_all], [ca.MX(0, 1), d0], ["p"], ["x0", "d0"]),
             "out": ca.Function(f"{n}_out", [x, d, u, p_all], [self.output_fn(u, d, p)],
                                ["x", "d", "u", "p"], ["y"]),
-            "update": ca.Function(f"{n}_update", [x, d, u, p_all, xi, delta],
-                                  [self.step_fn(u, d, p, delta)],
-                                  ["x", "d", "u", "p", "xi", "delta"], ["d_next"]),
+            "update": ca.Function(f"{n}_update", update_args, [self.step_fn(u, d, p, delta)],
+                                  update_names, ["d_next"]),
         }
+        for cname, fn in self.extra_maps.items():
+            functions[cname] = ca.Function(cname, update_args, [fn(u, d, p, delta)],
+                                           update_names, ["r"])
+        return functions
 
     def dependencies(self, n_builtin: int) -> tuple[list[list[int]], list[list[int]]]:
         """Structural dependencies of the outputs (0-based indices).
@@ -331,10 +368,12 @@ def cached_export(model: StepMapModel, cache_dir: Path | str, prefix: str) -> Pa
     for src in (Path(fmu_module.__file__), fmu_module.WRAPPER_SOURCE, Path(__file__)):
         h.update(src.read_bytes())
     h.update(f"{ca.__version__} {model.sample_period!r} {model.description} "
-             f"{model.extra_cflags}\n".encode())
+             f"{model.extra_cflags} {model.update_symbol}\n".encode())
+    for name in sorted(model.extra_sources):
+        h.update(f"{name}\n{model.extra_sources[name]}\n".encode())
     for v in model.fmi_variables() + model.discrete_states:
         h.update(f"{v.kind}|{v.name}|{v.unit}|{v.value!r}\n".encode())
-    for fn in (model.output_fn, model.step_fn, model.start_fn):
+    for fn in (model.output_fn, model.step_fn, model.start_fn, *model.extra_maps.values()):
         if fn is not None:
             h.update(fn.serialize().encode())
     path = Path(cache_dir) / f"{prefix}_{h.hexdigest()[:20]}.fmu"
@@ -343,6 +382,67 @@ def cached_export(model: StepMapModel, cache_dir: Path | str, prefix: str) -> Pa
         fmu_module.export_fmu(model, path)  # written atomically: concurrent builders do not clash
     os.utime(path)  # most recently used, for anyone pruning the cache
     return path
+
+
+def load_externals(names: Iterable[str], sources: dict[str, str],
+                   cflags: Iterable[str] = REASSOCIATE,
+                   cache_dir: Path | str | None = None) -> list[ca.Function]:
+    """CasADi external functions ``names`` from hand-written C, compiled once.
+
+    The same ``sources`` go into an FMU through :attr:`StepMapModel.extra_sources`,
+    where the generated code calls the functions directly; this builds them as a shared
+    library so that CasADi can evaluate the maps in Python too (tests, the exporter's
+    dependency analysis).
+
+    Parameters
+    ----------
+    names : iterable of str
+        Functions with CasADi's external interface (``name``, ``name_n_in``,
+        ``name_sparsity_in``, ...) defined in the sources.
+    sources : dict of str
+        File name -> C text; the ``.c`` files are compiled, headers found beside them.
+    cflags : iterable of str, optional
+        Compiler flags (besides ``-fPIC -shared``).
+    cache_dir : path, optional
+        Where the library is kept, named by a hash of sources and flags. Default: a
+        per-user directory under the system's temporary directory.
+
+    Returns
+    -------
+    list of casadi.Function
+
+    Raises
+    ------
+    BuildError
+        If no compiler is found or the sources do not compile.
+    """
+    from gibcosim.export.fmu import find_compiler  # fmu imports this module
+
+    flags = [*cflags, "-std=c99", "-fPIC", "-shared"]
+    h = hashlib.sha256(" ".join(flags).encode())
+    for name in sorted(sources):
+        h.update(f"{name}\n{sources[name]}\n".encode())
+    if cache_dir is None:
+        user = os.getuid() if hasattr(os, "getuid") else "user"
+        cache_dir = Path(tempfile.gettempdir()) / f"gibcosim-externals-{user}"
+    lib = Path(cache_dir) / f"ext_{h.hexdigest()[:20]}.so"
+    if not lib.is_file():
+        lib.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(prefix="gibcosim_ext_") as tmp:
+            for name, text in sources.items():
+                (Path(tmp) / name).write_text(text)
+            built = lib.parent / f".{lib.name}.{os.getpid()}.tmp"  # same file system
+            cmd = [find_compiler(), *flags, "-I.", "-o", str(built),
+                   *sorted(n for n in sources if n.endswith(".c")), "-lm"]
+            try:
+                proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=tmp)
+            except (OSError, subprocess.TimeoutExpired) as exc:
+                raise BuildError(f"compiling {sorted(sources)} failed: {exc}") from exc
+            if proc.returncode != 0:
+                raise BuildError(f"compiling {sorted(sources)} failed (exit {proc.returncode}): "
+                                 f"{proc.stderr.strip()[:800]}")
+            os.replace(built, lib)  # atomic: concurrent builders do not clash
+    return [ca.external(name, str(lib)) for name in names]
 
 
 def _rows_to_cols(sp: ca.Sparsity, n_rows: int) -> list[list[int]]:

@@ -230,12 +230,15 @@ class StepMapModel:
                     "with one output")
             self._check_fn(fn, f"extra map '{cname}'", [nu, nd, n_p, 1],
                            [fn.size1_out(0) * fn.size2_out(0)])
+        generated = {f"{self.name}_{role}" for role in ("init", "out", "update")}
         if self.update_symbol is not None and (
                 not NAME_PATTERN.match(self.update_symbol)
+                or self.update_symbol in generated | set(self.extra_maps)
                 or not any(n.endswith(".c") for n in self.extra_sources)):
             raise ModelDefinitionError(
                 f"model '{self.name}': update_symbol {self.update_symbol!r} needs to be a C "
-                "identifier defined in one of extra_sources (.c)")
+                "identifier defined in one of extra_sources (.c), not a generated function's "
+                f"name ({', '.join(sorted(generated | set(self.extra_maps)))})")
 
     def functions(self, builtin: list[ca.SX]) -> dict[str, ca.Function]:
         """The wrapper's functions ``init, out, update`` around the step map.

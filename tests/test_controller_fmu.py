@@ -107,6 +107,7 @@ def _law_against_unit(unit, out, step, start, centre: np.ndarray, scale: np.ndar
     {"nodes": [2, 3, 2, 1, 2, 3, 2, 2, 1], "widths": [1.0, 0.5, 1.0], "normalize": True,
      "integrator": "euler", "sigma": [2.13, 0.0, 0.302]},
     {"nodes": 2, "anti_windup": True, "prefactor": False},
+    {"nodes": [5, 1, 1, 1, 1, 1, 1, 1, 1], "widths": [1.0, 2.0, 2.0]},  # S = P ⊗ Q with len P = 1
 ])
 def test_nn_law_matches_numpy_unit(config: dict) -> None:
     """100 steps with random inputs near the grid: outputs and θ̂ of the CasADi maps equal

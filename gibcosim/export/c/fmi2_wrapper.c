@@ -8,12 +8,19 @@
  * derivatives, the outputs and the discrete update).
  *
  * Design points
- *  - All mutable data is in the instance (gc_state inside gc_instance): several
- *    instances in one process are independent. The generated CasADi code is pure.
- *  - gc_state is the complete FMU state (time, states, inputs, parameters, RNG, grid
- *    counter, phase): Get/SetFMUstate copy it, serialization writes it with a header.
- *  - A step works on a copy of the state and commits only if every state is finite,
- *    so a failed step leaves the last good state in place.
+ *  - All mutable data is in the instance (gc_instance): several instances in one
+ *    process are independent. The generated CasADi code is pure.
+ *  - The FMU state is gc_state (time, continuous states, inputs, parameters, RNG, grid
+ *    counter, phase) plus the GC_ND discrete states, which live outside gc_state in one
+ *    of three instance-owned buffers: a controller's discrete state can be large (the
+ *    NN's 59 052 doubles), and a step must not copy it. Get/SetFMUstate copy both parts,
+ *    serialization writes both after a header.
+ *  - A step works on a copy of gc_state; each discrete update reads the latest buffer
+ *    and writes a spare one (never the committed one). The step commits -- copies
+ *    gc_state back and makes the last written buffer the current one -- only if every
+ *    state is finite, so a failed step leaves the last good state in place.
+ *  - Outputs are cached between fmi2GetReal calls until a call changes the inputs,
+ *    parameters, states or time (every such write goes through gc_touch).
  *  - Every error returns fmi2Error with a reason sent to the logger; nothing aborts.
  *    Argument errors (bad value reference, wrong call order, null pointers) reject the
  *    call and leave the instance unchanged; a failed step puts it into the error phase
@@ -41,8 +48,8 @@
 #define GC_VR_XL (GC_NP + GC_NU + GC_NY)
 #define GC_VR_DER (GC_VR_XL + GC_NXL)
 #define GC_NVR (GC_VR_DER + GC_NDER)
-#define GC_STATE_MAGIC 0x6769626373746174ULL /* "gibcstat" */
-#define GC_SER_MAGIC "GIBCOSM1"
+#define GC_STATE_MAGIC 0x6769626373746132ULL /* "gibcsta2" */
+#define GC_SER_MAGIC "GIBCOSM2" /* header, gc_state, then the GC_ND discrete states */
 /* A grid point within this fraction of noise_step of the step end counts as reached,
  * so that t_end = 0.30000000000000004 and 0.29999999999999993 both reach k = 6. */
 #define GC_GRID_EPS 1e-7
@@ -61,13 +68,13 @@ typedef enum {
     PHASE_CONTINUOUS = 7  /* Model Exchange: continuous-time mode */
 } gc_phase;
 
-/* Ordered doubles first, then 64-bit integers, then 32-bit: no padding holes. */
+/* The FMU state except the discrete states (see gc_instance.dbuf).
+ * Ordered doubles first, then 64-bit integers, then 32-bit: no padding holes. */
 typedef struct {
     double time;
     double t_start;
     double t_stop;
     double x[ALLOC1(GC_NX)];
-    double d[ALLOC1(GC_ND)];
     double u[ALLOC1(GC_NU)];
     double p[ALLOC1(GC_NP)];
     double spare;           /* second Box-Muller value */
@@ -82,6 +89,7 @@ typedef struct {
 typedef struct {
     uint64_t magic;
     gc_state s;
+    double d[ALLOC1(GC_ND)];
 } gc_saved_state;
 
 typedef struct {
@@ -91,8 +99,15 @@ typedef struct {
     uint64_t checksum;
 } gc_ser_header;
 
+/* Buffers of discrete states: the current one and two spares, so that a step with
+ * several grid updates can ping-pong between the spares and keep the current one. */
+#define GC_NDBUF 3
+
 typedef struct {
     gc_state s;
+    int d_cur;     /* index in dbuf of the current discrete states */
+    int y_valid;   /* y holds the outputs of the current x, d, u, p */
+    double y[ALLOC1(GC_NY)];
     fmi2CallbackFunctions cb;
     char *name;
     int logging_on;
@@ -101,27 +116,50 @@ typedef struct {
     casadi_real *res[ALLOC1(GC_SZ_RES)];
     casadi_int iw[ALLOC1(GC_SZ_IW)];
     casadi_real w[ALLOC1(GC_SZ_W)];
+    double dbuf[GC_NDBUF][ALLOC1(GC_ND)];
 } gc_instance;
+
+#define GC_D(c) ((c)->dbuf[(c)->d_cur])
+/* A spare buffer (j = 1 or 2): free outside fmi2DoStep, e.g. for start values. */
+#define GC_SPARE(c, j) (((c)->d_cur + (j)) % GC_NDBUF)
+
+/* Called by every function that changes the inputs, parameters, states or time: the
+ * cached outputs are stale. */
+static void gc_touch(gc_instance *c) { c->y_valid = 0; }
 
 /* ------------------------------------------------------------------ logging, memory */
 
-static void gc_log(gc_instance *c, fmi2Status status, const char *category,
-                   const char *fmt, ...) {
+static void gc_vlog(const fmi2CallbackFunctions *cb, const char *name, fmi2Status status,
+                    const char *category, const char *fmt, va_list ap) {
     char msg[1024], esc[2100];
     size_t i, j = 0;
-    va_list ap;
-    if (c == NULL || c->cb.logger == NULL) return;
-    if (status == fmi2OK && !c->logging_on) return;
-    va_start(ap, fmt);
+    if (cb == NULL || cb->logger == NULL) return;
     vsnprintf(msg, sizeof msg, fmt, ap);
-    va_end(ap);
     /* The logger's message is itself a format string: escape '%'. */
     for (i = 0; msg[i] != '\0' && j + 2 < sizeof esc; i++) {
         if (msg[i] == '%') esc[j++] = '%';
         esc[j++] = msg[i];
     }
     esc[j] = '\0';
-    c->cb.logger(c->cb.componentEnvironment, c->name ? c->name : "?", status, category, esc);
+    cb->logger(cb->componentEnvironment, name ? name : "?", status, category, esc);
+}
+
+static void gc_log(gc_instance *c, fmi2Status status, const char *category,
+                   const char *fmt, ...) {
+    va_list ap;
+    if (c == NULL || (status == fmi2OK && !c->logging_on)) return;
+    va_start(ap, fmt);
+    gc_vlog(&c->cb, c->name, status, category, fmt, ap);
+    va_end(ap);
+}
+
+/* An error before the instance exists (fmi2Instantiate). */
+static void gc_log_early(const fmi2CallbackFunctions *cb, const char *name,
+                         const char *fmt, ...) {
+    va_list ap;
+    va_start(ap, fmt);
+    gc_vlog(cb, name, fmi2Error, "logStatusError", fmt, ap);
+    va_end(ap);
 }
 
 #define LOG_ERROR(c, ...) gc_log((c), fmi2Error, "logStatusError", __VA_ARGS__)
@@ -281,24 +319,25 @@ static int gc_eval_rhs(gc_instance *c, const double *x, const double *d, const d
 }
 
 /* Current continuous and discrete states: in initialization mode they follow the
- * (settable) start parameters and are computed into x0, d0; afterwards they are the
- * instance's. Returns 0 on success. */
-static int gc_current_states(gc_instance *c, double *x0, double *d0, const double **x,
+ * (settable) start parameters and are computed into x0 and a spare discrete buffer;
+ * afterwards they are the instance's. Returns 0 on success. */
+static int gc_current_states(gc_instance *c, double *x0, const double **x,
                              const double **d) {
     if (c->s.phase == PHASE_INITIALIZATION) {
+        double *d0 = c->dbuf[GC_SPARE(c, 1)];
         if (gc_eval_init(c, &c->s, x0, d0)) return 1;
         *x = x0;
         *d = d0;
     } else {
         *x = c->s.x;
-        *d = c->s.d;
+        *d = GC_D(c);
     }
     return 0;
 }
 
 /* Integrates the continuous states of s over [s->time, t1] with equal RK4 substeps of
- * at most max_step (the discrete states are held). */
-static int gc_integrate(gc_instance *c, gc_state *s, double t1) {
+ * at most max_step (the discrete states d are held). */
+static int gc_integrate(gc_instance *c, gc_state *s, const double *d, double t1) {
 #if GC_NX > 0
     double h = t1 - s->time, dt, xn[GC_NX], nd;
     double max_step = s->p[GC_IDX_MAX_STEP];
@@ -314,7 +353,7 @@ static int gc_integrate(gc_instance *c, gc_state *s, double t1) {
         dt = h / (double)n;
         for (i = 0; i < n; i++) {
             c->arg[0] = s->x;
-            c->arg[1] = s->d;
+            c->arg[1] = d;
             c->arg[2] = s->u;
             c->arg[3] = s->p;
             c->arg[4] = &dt;
@@ -328,15 +367,18 @@ static int gc_integrate(gc_instance *c, gc_state *s, double t1) {
     }
 #else
     (void)c;
+    (void)d;
 #endif
     s->time = t1;
     return 0;
 }
 
 #if GC_ND > 0
-/* Applies the discrete update of grid point k (at t_k = k * noise_step). */
-static int gc_discrete_update(gc_instance *c, gc_state *s, int64_t k) {
-    double dn[GC_ND], xi[ALLOC1(GC_NXI)], delta;
+/* Applies the discrete update of grid point k (at t_k = k * noise_step): the next
+ * discrete states into dn from d (distinct buffers; CasADi code does not alias). */
+static int gc_discrete_update(gc_instance *c, gc_state *s, const double *d, double *dn,
+                              int64_t k) {
+    double xi[ALLOC1(GC_NXI)], delta;
     double step = s->p[GC_IDX_NOISE_STEP];
     double t_prev = (double)(k - 1) * step;
     int i;
@@ -345,7 +387,7 @@ static int gc_discrete_update(gc_instance *c, gc_state *s, int64_t k) {
     delta = (double)k * step - t_prev;
     for (i = 0; i < GC_NXI; i++) xi[i] = gc_normal(s);
     c->arg[0] = s->x;
-    c->arg[1] = s->d;
+    c->arg[1] = d;
     c->arg[2] = s->u;
     c->arg[3] = s->p;
     c->arg[4] = xi;
@@ -356,7 +398,6 @@ static int gc_discrete_update(gc_instance *c, gc_state *s, int64_t k) {
                   (long long)k);
         return 1;
     }
-    memcpy(s->d, dn, sizeof dn);
     s->k_grid = k;
     return 0;
 }
@@ -367,11 +408,30 @@ static int64_t gc_grid_index(double t, double step) {
 }
 #endif
 
-static int gc_all_finite(const double *v, int n) {
-    int i;
-    for (i = 0; i < n; i++)
-        if (!isfinite(v[i])) return 0;
-    return 1;
+/* 1 if every v[i] is finite. A double is inf or NaN exactly when its 11 exponent bits
+ * are all ones; adding one at the exponent's lowest bit then carries into bit 63, and
+ * an OR over all values collects that carry. Unlike an early-exit isfinite() loop this
+ * has no branch, so gcc -O2 vectorises it (four lanes keep the dependency chains short;
+ * measured ~3x faster on 59 052 doubles). */
+static int gc_all_finite(const double *v, size_t n) {
+    const uint64_t exponent = 0x7ff0000000000000ULL, one = 1ULL << 52;
+    uint64_t a0 = 0, a1 = 0, a2 = 0, a3 = 0, b0, b1, b2, b3;
+    size_t i, n4 = n - n % 4;
+    for (i = 0; i < n4; i += 4) {
+        memcpy(&b0, v + i, sizeof b0); /* type punning without aliasing violations */
+        memcpy(&b1, v + i + 1, sizeof b1);
+        memcpy(&b2, v + i + 2, sizeof b2);
+        memcpy(&b3, v + i + 3, sizeof b3);
+        a0 |= (b0 & exponent) + one;
+        a1 |= (b1 & exponent) + one;
+        a2 |= (b2 & exponent) + one;
+        a3 |= (b3 & exponent) + one;
+    }
+    for (i = n4; i < n; i++) {
+        memcpy(&b0, v + i, sizeof b0);
+        a0 |= (b0 & exponent) + one;
+    }
+    return ((a0 | a1 | a2 | a3) >> 63) == 0;
 }
 
 /* Validates the value of parameter index i (built-in parameters have constraints). */
@@ -437,41 +497,39 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                               fmi2String fmuResourceLocation,
                               const fmi2CallbackFunctions *functions, fmi2Boolean visible,
                               fmi2Boolean loggingOn) {
-    gc_instance tmp, *c;
+    gc_instance *c;
     size_t len;
     (void)fmuResourceLocation;
     (void)visible;
-    /* A stack instance lets us log before anything is allocated. */
-    memset(&tmp, 0, sizeof tmp);
     if (functions == NULL) return NULL;
-    tmp.cb = *functions;
-    tmp.name = (char *)(instanceName ? instanceName : "?");
     if (instanceName == NULL || instanceName[0] == '\0') {
-        LOG_ERROR(&tmp, "fmi2Instantiate: instanceName is empty");
+        gc_log_early(functions, instanceName, "fmi2Instantiate: instanceName is empty");
         return NULL;
     }
     if (fmuType != fmi2CoSimulation && !(GC_HAS_ME && fmuType == fmi2ModelExchange)) {
-        LOG_ERROR(&tmp, "fmi2Instantiate: %s supports only fmi2CoSimulation%s",
-                  GC_MODEL_IDENTIFIER, GC_HAS_ME ? " and fmi2ModelExchange" :
-                  " (its discrete-time updates on a sampling grid can not be "
-                  "expressed as Model Exchange)");
+        gc_log_early(functions, instanceName,
+                     "fmi2Instantiate: %s supports only fmi2CoSimulation%s",
+                     GC_MODEL_IDENTIFIER, GC_HAS_ME ? " and fmi2ModelExchange" :
+                     " (its discrete-time updates on a sampling grid can not be "
+                     "expressed as Model Exchange)");
         return NULL;
     }
     if (fmuGUID == NULL || strcmp(fmuGUID, GC_GUID) != 0) {
-        LOG_ERROR(&tmp, "fmi2Instantiate: GUID '%s' does not match this binary's '%s'",
-                  fmuGUID ? fmuGUID : "(null)", GC_GUID);
+        gc_log_early(functions, instanceName,
+                     "fmi2Instantiate: GUID '%s' does not match this binary's '%s'",
+                     fmuGUID ? fmuGUID : "(null)", GC_GUID);
         return NULL;
     }
     c = (gc_instance *)gc_calloc(functions, 1, sizeof *c);
     if (c == NULL) {
-        LOG_ERROR(&tmp, "fmi2Instantiate: out of memory");
+        gc_log_early(functions, instanceName, "fmi2Instantiate: out of memory");
         return NULL;
     }
     len = strlen(instanceName);
     c->cb = *functions;
     c->name = (char *)gc_calloc(functions, len + 1, 1);
     if (c->name == NULL) {
-        LOG_ERROR(&tmp, "fmi2Instantiate: out of memory");
+        gc_log_early(functions, instanceName, "fmi2Instantiate: out of memory");
         gc_free(functions, c);
         return NULL;
     }
@@ -507,6 +565,7 @@ fmi2Status fmi2SetupExperiment(fmi2Component comp, fmi2Boolean toleranceDefined,
     c->s.time = startTime;
     c->s.stop_defined = stopTimeDefined ? 1 : 0;
     c->s.t_stop = stopTimeDefined ? stopTime : 0.0;
+    gc_touch(c);
     return fmi2OK;
 }
 
@@ -514,19 +573,21 @@ fmi2Status fmi2EnterInitializationMode(fmi2Component comp) {
     gc_instance *c = (gc_instance *)comp;
     if (gc_check(c, "fmi2EnterInitializationMode", P_INST)) return fmi2Error;
     c->s.phase = PHASE_INITIALIZATION;
+    gc_touch(c);
     return fmi2OK;
 }
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component comp) {
     gc_instance *c = (gc_instance *)comp;
     gc_state s;
-    int i;
+    int i, d_new;
     if (gc_check(c, "fmi2ExitInitializationMode", P_INIT)) return fmi2Error;
     s = c->s;
+    d_new = GC_SPARE(c, 1);
     for (i = 0; i < GC_NP; i++)
         if (gc_check_param(c, i, s.p[i])) return fmi2Error;
-    if (gc_eval_init(c, &s, s.x, s.d) || !gc_all_finite(s.x, GC_NX) ||
-        !gc_all_finite(s.d, GC_ND)) {
+    if (gc_eval_init(c, &s, s.x, c->dbuf[d_new]) || !gc_all_finite(s.x, GC_NX) ||
+        !gc_all_finite(c->dbuf[d_new], GC_ND)) {
         LOG_ERROR(c, "fmi2ExitInitializationMode: start values are not finite");
         return fmi2Error;
     }
@@ -541,6 +602,8 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component comp) {
     s.time = s.t_start;
     s.phase = c->me ? PHASE_EVENT : PHASE_STEP_COMPLETE; /* ME starts in event mode */
     c->s = s;
+    c->d_cur = d_new;
+    gc_touch(c);
     return fmi2OK;
 }
 
@@ -555,6 +618,8 @@ fmi2Status fmi2Reset(fmi2Component comp) {
     gc_instance *c = (gc_instance *)comp;
     if (gc_check(c, "fmi2Reset", P_ANY)) return fmi2Error;
     gc_defaults(&c->s);
+    memset(GC_D(c), 0, sizeof c->dbuf[0]);
+    gc_touch(c);
     return fmi2OK;
 }
 
@@ -572,10 +637,9 @@ static int gc_check_array(gc_instance *c, const char *fn, const fmi2ValueReferen
 fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
                        fmi2Real value[]) {
     gc_instance *c = (gc_instance *)comp;
-    double y[ALLOC1(GC_NY)], dx[ALLOC1(GC_NX)] = {0.0}, x0[ALLOC1(GC_NX)],
-        d0[ALLOC1(GC_ND)];
+    double dx[ALLOC1(GC_NX)] = {0.0}, x0[ALLOC1(GC_NX)];
     const double *x = NULL, *d = NULL;
-    int have_y = 0, have_dx = 0;
+    int have_dx = 0;
     size_t i;
     if (gc_check(c, "fmi2GetReal", P_INIT | P_RUN | P_TERM | P_ERR)) return fmi2Error;
     if (gc_check_array(c, "fmi2GetReal", vr, nvr, value)) return fmi2Error;
@@ -596,17 +660,21 @@ fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t
             value[i] = c->s.u[r - GC_NP];
             continue;
         }
-        if (x == NULL && gc_current_states(c, x0, d0, &x, &d)) {
+        if (r < GC_VR_XL && c->y_valid) {
+            value[i] = c->y[r - GC_NP - GC_NU];
+            continue;
+        }
+        if (x == NULL && gc_current_states(c, x0, &x, &d)) {
             LOG_ERROR(c, "fmi2GetReal: evaluation of the start values failed");
             return fmi2Error;
         }
         if (r < GC_VR_XL) {
-            if (!have_y && gc_eval_out(c, x, d, c->s.u, c->s.p, y)) {
+            if (gc_eval_out(c, x, d, c->s.u, c->s.p, c->y)) {
                 LOG_ERROR(c, "fmi2GetReal: output evaluation failed");
                 return fmi2Error;
             }
-            have_y = 1;
-            value[i] = y[r - GC_NP - GC_NU];
+            c->y_valid = 1;
+            value[i] = c->y[r - GC_NP - GC_NU];
         } else if (r < GC_VR_DER) {
             value[i] = x[GC_XL_STATE[r - GC_VR_XL]];
         } else {
@@ -657,6 +725,7 @@ fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t
         if (vr[i] < GC_NP) c->s.p[vr[i]] = value[i];
         else c->s.u[vr[i] - GC_NP] = value[i];
     }
+    if (nvr > 0) gc_touch(c);
     return fmi2OK;
 }
 
@@ -708,6 +777,7 @@ fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
         saved->magic = GC_STATE_MAGIC;
     }
     saved->s = c->s;
+    memcpy(saved->d, GC_D(c), sizeof saved->d);
     *FMUstate = (fmi2FMUstate)saved;
     return fmi2OK;
 }
@@ -727,6 +797,8 @@ fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate FMUstate) {
         return fmi2Error;
     }
     c->s = saved->s;
+    memcpy(GC_D(c), saved->d, sizeof saved->d);
+    gc_touch(c);
     return fmi2OK;
 }
 
@@ -750,9 +822,10 @@ fmi2Status fmi2FreeFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
     return fmi2OK;
 }
 
-/* FNV-1a over the state bytes: detects truncated or corrupted serialized states. */
-static uint64_t gc_checksum(const unsigned char *p, size_t n) {
-    uint64_t h = 0xcbf29ce484222325ULL;
+/* FNV-1a over the state bytes, continued from h (start with GC_FNV_BASIS): detects
+ * truncated or corrupted serialized states. */
+#define GC_FNV_BASIS 0xcbf29ce484222325ULL
+static uint64_t gc_checksum(uint64_t h, const unsigned char *p, size_t n) {
     size_t i;
     for (i = 0; i < n; i++) {
         h ^= p[i];
@@ -760,6 +833,10 @@ static uint64_t gc_checksum(const unsigned char *p, size_t n) {
     }
     return h;
 }
+
+/* Serialized: gc_ser_header, gc_state, the GC_ND discrete states (no padding). */
+#define GC_SER_STATE_SIZE (sizeof(gc_state) + (size_t)GC_ND * sizeof(double))
+#define GC_SER_SIZE (sizeof(gc_ser_header) + GC_SER_STATE_SIZE)
 
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component comp, fmi2FMUstate FMUstate,
                                       size_t *size) {
@@ -770,7 +847,7 @@ fmi2Status fmi2SerializedFMUstateSize(fmi2Component comp, fmi2FMUstate FMUstate,
         LOG_ERROR(c, "fmi2SerializedFMUstateSize: bad FMUstate or NULL size pointer");
         return fmi2Error;
     }
-    *size = sizeof(gc_ser_header) + sizeof(gc_state);
+    *size = GC_SER_SIZE;
     return fmi2OK;
 }
 
@@ -779,23 +856,26 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component comp, fmi2FMUstate FMUstate,
     gc_instance *c = (gc_instance *)comp;
     gc_saved_state *saved = (gc_saved_state *)FMUstate;
     gc_ser_header h;
+    fmi2Byte *body;
     if (gc_check(c, "fmi2SerializeFMUstate", P_ANY)) return fmi2Error;
     if (saved == NULL || saved->magic != GC_STATE_MAGIC || serializedState == NULL) {
         LOG_ERROR(c, "fmi2SerializeFMUstate: bad FMUstate or NULL buffer");
         return fmi2Error;
     }
-    if (size < sizeof h + sizeof(gc_state)) {
+    if (size < GC_SER_SIZE) {
         LOG_ERROR(c, "fmi2SerializeFMUstate: buffer of %lu bytes is too small (need %lu)",
-                  (unsigned long)size, (unsigned long)(sizeof h + sizeof(gc_state)));
+                  (unsigned long)size, (unsigned long)GC_SER_SIZE);
         return fmi2Error;
     }
+    body = serializedState + sizeof h;
+    memcpy(body, &saved->s, sizeof(gc_state));
+    memcpy(body + sizeof(gc_state), saved->d, (size_t)GC_ND * sizeof(double));
     memset(&h, 0, sizeof h);
     memcpy(h.magic, GC_SER_MAGIC, 8);
     strncpy(h.guid, GC_GUID, sizeof h.guid - 1);
-    h.state_size = sizeof(gc_state);
-    h.checksum = gc_checksum((const unsigned char *)&saved->s, sizeof(gc_state));
+    h.state_size = GC_SER_STATE_SIZE;
+    h.checksum = gc_checksum(GC_FNV_BASIS, (const unsigned char *)body, GC_SER_STATE_SIZE);
     memcpy(serializedState, &h, sizeof h);
-    memcpy(serializedState + sizeof h, &saved->s, sizeof(gc_state));
     return fmi2OK;
 }
 
@@ -805,25 +885,29 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte serialized
     gc_ser_header h;
     gc_state s;
     gc_saved_state *saved;
+    const fmi2Byte *body;
     if (gc_check(c, "fmi2DeSerializeFMUstate", P_ANY)) return fmi2Error;
     if (serializedState == NULL || FMUstate == NULL) {
         LOG_ERROR(c, "fmi2DeSerializeFMUstate: NULL buffer or FMUstate pointer");
         return fmi2Error;
     }
-    if (size != sizeof h + sizeof s) {
+    if (size != GC_SER_SIZE) {
         LOG_ERROR(c, "fmi2DeSerializeFMUstate: expected %lu bytes, got %lu",
-                  (unsigned long)(sizeof h + sizeof s), (unsigned long)size);
+                  (unsigned long)GC_SER_SIZE, (unsigned long)size);
         return fmi2Error;
     }
     memcpy(&h, serializedState, sizeof h);
-    memcpy(&s, serializedState + sizeof h, sizeof s);
-    if (memcmp(h.magic, GC_SER_MAGIC, 8) != 0 || h.state_size != sizeof s ||
+    body = serializedState + sizeof h;
+    memcpy(&s, body, sizeof s);
+    if (memcmp(h.magic, GC_SER_MAGIC, 8) != 0 || h.state_size != GC_SER_STATE_SIZE ||
         strncmp(h.guid, GC_GUID, sizeof h.guid) != 0) {
         LOG_ERROR(c, "fmi2DeSerializeFMUstate: not a serialized state of this FMU (%s)",
                   GC_GUID);
         return fmi2Error;
     }
-    if (h.checksum != gc_checksum((const unsigned char *)&s, sizeof s) ||
+    /* The checksum covers gc_state and the discrete states as serialized (contiguous). */
+    if (h.checksum != gc_checksum(GC_FNV_BASIS, (const unsigned char *)body,
+                                  GC_SER_STATE_SIZE) ||
         s.phase < PHASE_INSTANTIATED || s.phase > PHASE_CONTINUOUS) {
         LOG_ERROR(c, "fmi2DeSerializeFMUstate: serialized state is corrupted");
         return fmi2Error;
@@ -842,6 +926,7 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte serialized
         saved->magic = GC_STATE_MAGIC;
     }
     saved->s = s;
+    memcpy(saved->d, body + sizeof s, (size_t)GC_ND * sizeof(double));
     *FMUstate = (fmi2FMUstate)saved;
     return fmi2OK;
 }
@@ -890,6 +975,7 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint,
     gc_instance *c = (gc_instance *)comp;
     gc_state s;
     double t0 = currentCommunicationPoint, h = communicationStepSize, t_end;
+    int latest; /* dbuf index of the latest discrete states of this step */
     (void)noSetFMUStatePriorToCurrentPoint;
     if (gc_check_cs(c, "fmi2DoStep", P_STEP)) return fmi2Error;
     if (!isfinite(t0) || !isfinite(h) || h < 0.0) {
@@ -907,8 +993,9 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint,
                   c->s.t_stop);
         return fmi2Error;
     }
-    s = c->s;
+    s = c->s; /* small: the discrete states stay in their buffers */
     s.time = t0;
+    latest = c->d_cur;
 #if GC_ND > 0
     {
         /* Integrate piecewise between grid points; apply the discrete update at each
@@ -924,20 +1011,26 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint,
         k_end = gc_grid_index(t_end, step);
         while (s.k_grid < k_end) {
             double tk = (double)(s.k_grid + 1) * step;
-            if (tk > s.time && gc_integrate(c, &s, tk)) goto failed;
-            if (gc_discrete_update(c, &s, s.k_grid + 1)) goto failed;
+            /* Alternate between the two spares; the current buffer is never written. */
+            int target = latest == GC_SPARE(c, 1) ? GC_SPARE(c, 2) : GC_SPARE(c, 1);
+            if (tk > s.time && gc_integrate(c, &s, c->dbuf[latest], tk)) goto failed;
+            if (gc_discrete_update(c, &s, c->dbuf[latest], c->dbuf[target], s.k_grid + 1))
+                goto failed;
+            latest = target;
         }
     }
 #endif
-    if (t_end > s.time && gc_integrate(c, &s, t_end)) goto failed;
+    if (t_end > s.time && gc_integrate(c, &s, c->dbuf[latest], t_end)) goto failed;
     s.time = t_end;
-    if (!gc_all_finite(s.x, GC_NX) || !gc_all_finite(s.d, GC_ND)) {
+    if (!gc_all_finite(s.x, GC_NX) || !gc_all_finite(c->dbuf[latest], GC_ND)) {
         LOG_ERROR(c, "fmi2DoStep: state is not finite after the step from t=%.17g to %.17g "
                   "(kept the state at t=%.17g)", t0, t_end, t0);
         c->s.phase = PHASE_ERROR;
         return fmi2Error;
     }
     c->s = s;
+    c->d_cur = latest;
+    gc_touch(c);
     return fmi2OK;
 failed: /* reason logged where it happened; the state before the step is kept */
     c->s.phase = PHASE_ERROR;
@@ -1026,6 +1119,7 @@ fmi2Status fmi2SetTime(fmi2Component comp, fmi2Real time) {
         return fmi2Error;
     }
     c->s.time = time;
+    gc_touch(c);
     return fmi2OK;
 }
 
@@ -1043,18 +1137,19 @@ fmi2Status fmi2SetContinuousStates(fmi2Component comp, const fmi2Real x[], size_
         }
     }
     for (i = 0; i < nx; i++) c->s.x[i] = x[i];
+    gc_touch(c);
     return fmi2OK;
 }
 
 fmi2Status fmi2GetContinuousStates(fmi2Component comp, fmi2Real x[], size_t nx) {
     gc_instance *c = (gc_instance *)comp;
-    double x0[ALLOC1(GC_NX)], d0[ALLOC1(GC_ND)];
+    double x0[ALLOC1(GC_NX)];
     const double *xc, *dc;
     size_t i;
     if (gc_check_me(c, "fmi2GetContinuousStates", P_ME_PHASES & ~P_INST)) return fmi2Error;
     if (gc_check_size(c, "fmi2GetContinuousStates", x, nx, GC_NX, "continuous states"))
         return fmi2Error;
-    if (gc_current_states(c, x0, d0, &xc, &dc)) {
+    if (gc_current_states(c, x0, &xc, &dc)) {
         LOG_ERROR(c, "fmi2GetContinuousStates: evaluation of the start values failed");
         return fmi2Error;
     }
@@ -1064,14 +1159,14 @@ fmi2Status fmi2GetContinuousStates(fmi2Component comp, fmi2Real x[], size_t nx) 
 
 fmi2Status fmi2GetDerivatives(fmi2Component comp, fmi2Real derivatives[], size_t nx) {
     gc_instance *c = (gc_instance *)comp;
-    double x0[ALLOC1(GC_NX)], d0[ALLOC1(GC_ND)], dx[ALLOC1(GC_NX)] = {0.0};
+    double x0[ALLOC1(GC_NX)], dx[ALLOC1(GC_NX)] = {0.0};
     const double *xc, *dc;
     size_t i;
     if (gc_check_me(c, "fmi2GetDerivatives", P_ME_PHASES & ~P_INST)) return fmi2Error;
     if (gc_check_size(c, "fmi2GetDerivatives", derivatives, nx, GC_NX,
                       "continuous states"))
         return fmi2Error;
-    if (gc_current_states(c, x0, d0, &xc, &dc) ||
+    if (gc_current_states(c, x0, &xc, &dc) ||
         gc_eval_rhs(c, xc, dc, c->s.u, c->s.p, dx)) {
         LOG_ERROR(c, "fmi2GetDerivatives: evaluation failed at t=%.17g", c->s.time);
         return fmi2Error;

@@ -7,7 +7,10 @@ Times, through ctypes with fixed argtypes (no fmpy wrapper in the loop), for eac
   (the outputs are evaluated),
 * ``get again``: ``fmi2GetReal`` of every output once more, nothing changed in between
   (the master's second read of a step: transfer, then recorder),
-* ``master step``: set inputs, get outputs, doStep, get outputs again.
+* ``master step``: set inputs, get outputs, doStep, get outputs again,
+* ``unit api``: with ``--unit``, the per-step cost through gibcosim's ``FmuUnit`` as
+  ``bench_controllers.py`` measures its "compiled" column (set, get, do_step; best of
+  two fresh units per round).
 
 Rounds are interleaved over FMUs and loops, so a burst of load from other processes hits
 all of them alike; each row gives the median and the range over the rounds, in µs per
@@ -34,7 +37,8 @@ import fmpy
 import numpy as np
 from fmpy.fmi2 import FMU2Slave
 
-from bench_controllers import inputs_sequence
+from bench_controllers import inputs_sequence, per_step_us
+from gibcosim.fmi.cosimulation import FmuUnit
 
 LOOPS = ("doStep", "set+get", "get again", "master step")
 
@@ -119,6 +123,7 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=300, help="calls per loop and round")
     ap.add_argument("--rounds", type=int, default=7)
     ap.add_argument("--h", type=float, default=0.1, help="communication step (s)")
+    ap.add_argument("--unit", action="store_true", help="also time the FmuUnit path")
     ap.add_argument("--pairs", action="store_true",
                     help="FMUs are (baseline, candidate) pairs: ratios within each pair")
     args = ap.parse_args()
@@ -126,7 +131,8 @@ def main() -> None:
         ap.error("--pairs needs an even number of FMUs")
     with tempfile.TemporaryDirectory() as tmp:
         fmus = [RawFmu(p, Path(tmp) / str(i), args.h, args.steps) for i, p in enumerate(args.fmus)]
-        times = {(i, name): [] for i in range(len(fmus)) for name in LOOPS}
+        loops = LOOPS + (("unit api",) if args.unit else ())
+        times = {(i, name): [] for i in range(len(fmus)) for name in loops}
         for _ in range(args.rounds):
             for name in LOOPS:
                 for i, f in enumerate(fmus):
@@ -134,12 +140,15 @@ def main() -> None:
                     t0 = time.perf_counter()
                     fn(args.steps)
                     times[i, name].append((time.perf_counter() - t0) / args.steps * 1e6)
+            for i, path in enumerate(args.fmus if args.unit else ()):
+                times[i, "unit api"].append(
+                    per_step_us(lambda: FmuUnit(path.stem, path), args.steps, 2))
         for f in fmus:
             f.close()
     print(f"{args.steps} calls x {args.rounds} rounds; µs per call: median [min–max]; "
           f"ratio = median / {'its baseline' if args.pairs else 'first FMU'}'s")
     print(f"{'fmu':<40}{'loop':<13}{'median':>9}{'range':>20}{'ratio':>8}")
-    for name in LOOPS:
+    for name in loops:
         for i, path in enumerate(args.fmus):
             t = times[i, name]
             med = statistics.median(t)

@@ -412,7 +412,7 @@ static int64_t gc_grid_index(double t, double step) {
  * are all ones; adding one at the exponent's lowest bit then carries into bit 63, and
  * an OR over all values collects that carry. Unlike an early-exit isfinite() loop this
  * has no branch, so gcc -O2 vectorises it (four lanes keep the dependency chains short;
- * measured ~3x faster on 59 052 doubles). */
+ * ~3x faster on 59 052 doubles: benchmarks/bench_finite_check.py). */
 static int gc_all_finite(const double *v, size_t n) {
     const uint64_t exponent = 0x7ff0000000000000ULL, one = 1ULL << 52;
     uint64_t a0 = 0, a1 = 0, a2 = 0, a3 = 0, b0, b1, b2, b3;

@@ -5,9 +5,10 @@ Times, through ctypes with fixed argtypes (no fmpy wrapper in the loop), for eac
 * ``doStep``: ``fmi2DoStep`` of one communication step,
 * ``set+get``: ``fmi2SetReal`` of every input, then ``fmi2GetReal`` of every output
   (the outputs are evaluated),
-* ``get again``: ``fmi2GetReal`` of every output once more, nothing changed in between
-  (the master's second read of a step: transfer, then recorder),
-* ``master step``: set inputs, get outputs, doStep, get outputs again,
+* ``get again``: ``fmi2GetReal`` of every output once more, nothing changed in between,
+* ``master step``: a controller's calls in one step of gibcosim's master (Gauss–Seidel,
+  plant read first): set its inputs, get its outputs for the transfers, get them again
+  for the recorder, doStep,
 * ``unit api``: with ``--unit``, the per-step cost through gibcosim's ``FmuUnit`` as
   ``bench_controllers.py`` measures its "compiled" column (set, get, do_step; best of
   two fresh units per round).
@@ -101,8 +102,8 @@ class RawFmu:
             for j in range(k, k + n):
                 self.set_real(comp, self.in_vr, self.n_in, rows[j % len(rows)])
                 self.get_real(comp, self.out_vr, self.n_out, self.out_val)
-                self.do_step(comp, j * h, h, 1)
                 self.get_real(comp, self.out_vr, self.n_out, self.out_val)
+                self.do_step(comp, j * h, h, 1)
             self.k = k + n
 
         return dict(zip(LOOPS, (do_step, set_get, get_again, master_step)))

@@ -6,8 +6,9 @@ through the same public Unit API the master uses -- ``set`` the inputs, ``get`` 
 output, ``do_step`` -- over the same input sequence (a decaying oscillation around the
 scenario's start, so the RBF grid is exercised), and the best of ``--repeats`` runs is
 reported in µs per step, with the ratio native / compiled. ``--suite`` also times the
-10 paper scenarios end to end (no plots), native and with ``compiled: true`` on the
-controller (FMU build excluded: it is cached before timing).
+10 paper scenarios end to end (``run_scenario``: load, run, results files; no plots),
+native and with ``compiled: true`` on the controller, best of ``--repeats`` runs each
+(FMU build excluded: it is cached before timing).
 
 Run:  python benchmarks/bench_controllers.py [--steps 1000] [--repeats 3] [--suite]
 """
@@ -88,7 +89,8 @@ def per_step_us(make: Callable[[], Unit], steps: int, repeats: int) -> float:
 
 
 def suite_seconds(scenario: Path, compiled: bool, work: Path) -> float:
-    """Wall time of one run of ``scenario`` (native, or with the controller compiled)."""
+    """Wall time of one run of ``scenario`` end to end (load, run, results files; no plots),
+    native or with the controller compiled (its FMU is built into the cache beforehand)."""
     path = scenario
     if compiled:
         path = scenario_variant(scenario, work / f"{scenario.stem}_compiled.yaml", {},
@@ -97,6 +99,24 @@ def suite_seconds(scenario: Path, compiled: bool, work: Path) -> float:
     t0 = time.perf_counter()
     run_scenario(path, work / f"{scenario.stem}_{compiled}", plots=False, progress=False)
     return time.perf_counter() - t0
+
+
+def suite(repeats: int) -> None:
+    """Best of ``repeats`` end-to-end runs per paper scenario, native and compiled
+    alternating (so both see the same load), per scenario, total and ratio."""
+    print(f"\n{'scenario':<34}{'native s':>10}{'compiled s':>12}{'ratio':>8}")
+    total = [0.0, 0.0]
+    with tempfile.TemporaryDirectory() as tmp:
+        for scen in PAPER_SUITE:
+            path = SCENARIOS / f"{scen}.yaml"
+            best = [float("inf"), float("inf")]
+            for _ in range(repeats):
+                for i, compiled in enumerate((False, True)):
+                    best[i] = min(best[i], suite_seconds(path, compiled, Path(tmp)))
+            total[0] += best[0]
+            total[1] += best[1]
+            print(f"{scen:<34}{best[0]:>10.3f}{best[1]:>12.3f}{best[0] / best[1]:>8.2f}", flush=True)
+    print(f"{'total (sum of bests)':<34}{total[0]:>10.3f}{total[1]:>12.3f}{total[0] / total[1]:>8.2f}")
 
 
 def main() -> None:
@@ -113,16 +133,7 @@ def main() -> None:
         t_fmu = per_step_us(lambda: FmuUnit(name, fmu), args.steps, args.repeats)
         print(f"{kind:<18}{t_native:>16.1f}{t_fmu:>18.1f}{t_native / t_fmu:>8.2f}")
     if args.suite:
-        print(f"\n{'scenario':<34}{'native s':>10}{'compiled s':>12}{'ratio':>8}")
-        with tempfile.TemporaryDirectory() as tmp:
-            total = [0.0, 0.0]
-            for scen in PAPER_SUITE:
-                path = SCENARIOS / f"{scen}.yaml"
-                a, b = suite_seconds(path, False, Path(tmp)), suite_seconds(path, True, Path(tmp))
-                total[0] += a
-                total[1] += b
-                print(f"{scen:<34}{a:>10.2f}{b:>12.2f}{a / b:>8.2f}")
-            print(f"{'total':<34}{total[0]:>10.2f}{total[1]:>12.2f}{total[0] / total[1]:>8.2f}")
+        suite(args.repeats)
 
 
 if __name__ == "__main__":

@@ -214,6 +214,47 @@ def test_csv_rows_is_pythons_repr() -> None:
     assert csv_rows(block, 3, 7) == "".join(",".join(map(repr, row)) + "\n" for row in block[3:7].tolist())
 
 
+def _fast_repr_sample(rng: np.random.Generator, n: int) -> np.ndarray:
+    """Values as a results file holds them, and the hard cases of shortest round-trip digits."""
+    log_uniform = np.exp(rng.uniform(-235.0, 235.0, n)) * rng.choice([-1.0, 1.0], n)  # the table's range
+    short = np.array([round(v, int(d)) for v, d in zip(rng.uniform(-1e3, 1e3, n), rng.integers(0, 12, n))])
+    near_short = np.concatenate([np.nextafter(short, np.inf), np.nextafter(short, -np.inf)])  # near-ties
+    integers = rng.integers(-2 ** 53, 2 ** 53, n).astype(float) * rng.choice([1.0, 0.5, 1024.0], n)
+    powers = np.array([10.0 ** k for k in range(-110, 110)] + [2.0 ** k for k in range(-400, 400)])
+    bits = rng.integers(0, 2 ** 63, n, dtype=np.int64).view(np.float64)  # any exponent, subnormals, nan
+    return np.concatenate([log_uniform, short, near_short, integers, powers, bits])
+
+
+def test_fast_repr_is_pythons_repr() -> None:
+    """The C formatter's own digits (compiled_loop.c, fast_repr) are ``repr``'s wherever it gives
+    any; the values it leaves to CPython's formatter are few where results live (|x| in 1e-100..1e100)."""
+    from gibcosim.cosim.compiled_loop import fast_repr
+
+    rng = np.random.default_rng(16)
+    values = _fast_repr_sample(rng, 100_000)
+    texts = fast_repr(values)
+    assert len(texts) == len(values)
+    wrong = [(v, t) for v, t in zip(values.tolist(), texts) if t and t != repr(v)]
+    assert not wrong, wrong[:5]
+    in_range = (np.abs(values) > 1e-100) & (np.abs(values) < 1e100)
+    decided = np.array([bool(t) for t in texts])
+    assert decided[in_range].mean() > 0.97  # powers of two and near-ties go to CPython
+
+
+def test_csv_rows_repeats_and_falls_back_as_repr() -> None:
+    """Whole blocks (repeated values reuse the text above; undecided values go to CPython) are ``repr``."""
+    from gibcosim.cosim.compiled_loop import csv_rows
+
+    rng = np.random.default_rng(17)
+    block = _fast_repr_sample(rng, 2000)[: 6 * 1500].reshape(-1, 6).copy()
+    block[::3, 2] = block[1::3, 2][: len(block[::3])]  # runs of equal values in a column
+    block[:, 4] = 0.25
+    block[5:9] = block[4]
+    expected = "".join(",".join(map(repr, row)) + "\n" for row in block.tolist())
+    assert csv_rows(block, 0, len(block)) == expected
+    assert csv_rows(block, 5, 9) == "".join(",".join(map(repr, row)) + "\n" for row in block[5:9].tolist())
+
+
 def test_metadata_says_which_loop_ran(built_fmus: dict, tmp_path: Path) -> None:
     """A paper scenario has a native controller: the Python path, and metadata.json names why."""
     import json

@@ -147,8 +147,44 @@ def library() -> Any:
                          ctypes.c_longlong]
     csv_rows.restype = ctypes.c_longlong
     lib.csv_rows = csv_rows
+    _init_csv_table(lib)
+    lib.gibcosim_fast_repr.argtypes = [ctypes.c_void_p, ctypes.c_longlong, ctypes.c_char_p]
+    lib.gibcosim_fast_repr.restype = ctypes.c_longlong
     _LIBRARY = lib
     return lib
+
+
+#: Decimal exponents k of the CSV formatter's table of 10^k (compiled_loop.c, fast_repr):
+#: |x| from about 1e-100 to 1e100; other magnitudes go to CPython's formatter.
+_TABLE_KMIN, _TABLE_KMAX = -85, 120
+
+
+def _init_csv_table(lib: Any) -> None:
+    """Give the C formatter 10^k = T·2^B, T in [2^127, 2^128) rounded down, from exact integers."""
+    hi, lo, shift = [], [], []
+    for k in range(_TABLE_KMIN, _TABLE_KMAX + 1):
+        if k >= 0:
+            b = (10 ** k).bit_length() - 128
+            t = 10 ** k >> b if b >= 0 else 10 ** k << -b
+        else:
+            d = 10 ** -k
+            b = -(127 + d.bit_length())
+            t = (1 << -b) // d
+        hi.append(t >> 64)
+        lo.append(t & (2 ** 64 - 1))
+        shift.append(b)
+    n = len(hi)
+    if lib.gibcosim_csv_init((ctypes.c_ulonglong * n)(*hi), (ctypes.c_ulonglong * n)(*lo), (ctypes.c_int * n)(*shift),
+                             _TABLE_KMIN, n) != 0:
+        raise CompiledLoopUnavailable("the CSV formatter's table does not fit")
+
+
+def fast_repr(values: np.ndarray) -> list[str]:
+    """The C formatter's repr of each value, "" where it leaves the value to CPython's (for the tests)."""
+    values = np.ascontiguousarray(values, dtype=np.float64)
+    out = ctypes.create_string_buffer(len(values) * _CHARS_PER_VALUE)
+    n = library().gibcosim_fast_repr(values.ctypes.data, len(values), out)
+    return out.raw[:n].decode("ascii").split("\0")[:-1]
 
 
 #: Characters per value the CSV buffer allows (a repr of a double takes at most 24).
@@ -158,8 +194,10 @@ _CHARS_PER_VALUE = 32
 def csv_rows(data: np.ndarray, r0: int, r1: int) -> str | None:
     """Rows ``r0 <= r < r1`` of ``data`` as results-CSV lines, or None without the library.
 
-    The text is what ``",".join(map(repr, row)) + "\n"`` gives for every row (the same
-    CPython formatter, called from C), made without a Python float per value.
+    The text is what ``",".join(map(repr, row)) + "\n"`` gives for every row, made in C
+    without a Python float per value: the shortest round-trip digits found in 128-bit fixed
+    point (``fast_repr`` in compiled_loop.c), CPython's own formatter where that cannot
+    decide with certainty, and a value equal to the one above it repeats that one's text.
     """
     try:
         lib = library()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import ctypes
 import fcntl
+import functools
 import json
 import math
 import os
@@ -32,7 +33,14 @@ PACKAGES = ("gibcosim", "numpy", "scipy", "casadi", "fmpy", "matplotlib", "PyYAM
 
 
 def package_versions() -> dict[str, str | None]:
-    """Installed versions of the packages that shape a result."""
+    """Installed versions of the packages that shape a result (a fresh dict each call)."""
+    return dict(_package_versions())
+
+
+@functools.cache
+def _package_versions() -> dict[str, str | None]:
+    # looked up once per process (~10 ms: importlib.metadata scans every path entry); the
+    # code a process runs is the code it imported, so a later reinstall would not apply anyway
     out: dict[str, str | None] = {"python": platform.python_version()}
     for pkg in PACKAGES:
         try:

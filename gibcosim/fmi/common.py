@@ -23,7 +23,8 @@ from fmpy.fmi1 import FMICallException
 from gibcosim.cosim.unit import _GET_SET_PHASES, VALUE_KINDS, Phase, Unit, Variable
 from gibcosim.errors import InvalidInputError, UnitError
 from gibcosim.fmi.api import FmiApi, NotSupported, status_name
-from gibcosim.fmi.inspect import description_problems, fmi_api, inspect_fmu, sha256_file, variable_table
+from gibcosim.fmi.inspect import (description_problems, fmi_api, inspect_fmu, runtime_member, sha256_file,
+                               variable_table)
 
 #: How many of the FMU's last log messages a unit keeps (they go into error messages).
 LOG_LINES = 12
@@ -177,7 +178,7 @@ class FmuCommon(Unit):
         cwd = os.getcwd()
         try:
             self._tmpdir = tempfile.mkdtemp(prefix=f"gibcosim-{self.name}-")
-            fmpy.extract(str(self.path), self._tmpdir)
+            fmpy.extract(str(self.path), self._tmpdir, include=lambda name: runtime_member(self.md, name))
             self._api = self._api_class(self.md, self._tmpdir, self.name, self.fmi_type, self._log)
             self._accessors = {}
             self._instantiated()

@@ -102,12 +102,9 @@ def inspect_fmu(path: Path, fmi_type: str = "CoSimulation") -> Any:
             if expanded > MAX_EXTRACTED_BYTES:
                 raise InvalidInputError(f"{path}: the archive expands to {expanded / 2**20:.0f} MiB, more than the "
                                         f"{MAX_EXTRACTED_BYTES / 2**20:.0f} MiB an FMU may take (a zip bomb?)")
-            bad = zf.testzip()
             names = zf.namelist()
     except (zipfile.BadZipFile, OSError, EOFError) as exc:
         raise InvalidInputError(f"{path}: corrupted FMU archive ({exc})") from None
-    if bad is not None:
-        raise InvalidInputError(f"{path}: corrupted FMU archive (bad CRC in '{bad}')")
     if "modelDescription.xml" not in names:
         raise InvalidInputError(f"{path}: no modelDescription.xml in the archive: not an FMU")
     try:
@@ -132,7 +129,41 @@ def inspect_fmu(path: Path, fmi_type: str = "CoSimulation") -> Any:
             f"{path}: no binary for this platform ({binary} missing); platforms present: "
             f"{', '.join(present) or 'none'}" + ("; the FMU ships sources/, rebuild it for this platform" if has_src else "")
         )
+    try:
+        with zipfile.ZipFile(path) as zf:
+            bad = _first_bad_entry(zf, [n for n in names if runtime_member(md, n)])
+    except (zipfile.BadZipFile, OSError, EOFError) as exc:
+        raise InvalidInputError(f"{path}: corrupted FMU archive ({exc})") from None
+    if bad is not None:
+        raise InvalidInputError(f"{path}: corrupted FMU archive (bad CRC in '{bad}')")
     return md
+
+
+def runtime_member(md: Any, name: str) -> bool:
+    """Whether an archive entry is needed to run the FMU on this machine.
+
+    Everything but ``sources/``, ``documentation/`` and the binaries of other platforms:
+    the model description, this platform's binary folder, ``resources/`` and anything
+    else. Only these are CRC-checked by :func:`inspect_fmu` and extracted to run (the NN
+    controller's generated C source is 60 % of its archive).
+    """
+    if name.startswith(("sources/", "documentation/")):
+        return False
+    if name.startswith("binaries/"):
+        return name.startswith(f"binaries/{fmi_api(md).binary_folder(*platform_tuple())}/")
+    return True
+
+
+def _first_bad_entry(zf: zipfile.ZipFile, names: Sequence[str]) -> str | None:
+    """The first of ``names`` whose data fails its CRC (as :meth:`zipfile.ZipFile.testzip`), or None."""
+    for name in names:
+        try:
+            with zf.open(name) as fh:
+                while fh.read(1 << 20):  # zipfile checks the CRC when the entry is read to its end
+                    pass
+        except zipfile.BadZipFile:
+            return name
+    return None
 
 
 def description_problems(path: Path, variables: Sequence[Variable]) -> list[str]:

@@ -91,3 +91,16 @@ def test_missing_binary_is_an_error_without_strict(tmp_path, balls, capsys) -> N
             dst.writestr(name, src.read(item.filename))
     assert _run(tmp_path, foreign) == 2
     assert "no binary for this platform" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("variant", ["clean", *VIOLATION])
+def test_one_read_finds_what_validate_fmu_finds(balls, variant) -> None:
+    """The model description is read once per FMU (validating); its problems are fmpy's own validator's."""
+    from fmpy.validation import validate_fmu
+
+    from gibcosim.fmi.inspect import inspect_and_validate
+
+    md, problems = inspect_and_validate(balls[variant], "ModelExchange")
+    assert problems == [str(p) for p in validate_fmu(str(balls[variant]))]
+    assert bool(problems) is (variant == "duplicate_names")  # the units check is gibcosim's own
+    assert md.modelExchange is not None

@@ -23,8 +23,8 @@ from fmpy.fmi1 import FMICallException
 from gibcosim.cosim.unit import _GET_SET_PHASES, VALUE_KINDS, Phase, Unit, Variable
 from gibcosim.errors import InvalidInputError, UnitError
 from gibcosim.fmi.api import FmiApi, NotSupported, status_name
-from gibcosim.fmi.inspect import (description_problems, fmi_api, inspect_fmu, runtime_member, sha256_file,
-                               variable_table)
+from gibcosim.fmi.inspect import (description_problems, fmi_api, inspect_and_validate, runtime_member,
+                               sha256_file, variable_table)
 
 #: How many of the FMU's last log messages a unit keeps (they go into error messages).
 LOG_LINES = 12
@@ -118,14 +118,14 @@ class FmuCommon(Unit):
         super().__init__(name)
         self.path = Path(path)
         self.fmi_type = fmi_type
-        self.md = inspect_fmu(self.path, fmi_type)
+        self.md, fmpy_problems = inspect_and_validate(self.path, fmi_type)
         self.sha256 = sha256_file(self.path)
         self._api_class: type[FmiApi] = fmi_api(self.md)
         self._log: deque[str] = deque(maxlen=LOG_LINES)
         self._vars, self._fmu_refs = variable_table(self.md)
         #: Violations of the standard that do not prevent a run (the scenario loader
         #: warns about them once, or refuses the FMU with ``strict: true``).
-        self.description_problems: list[str] = description_problems(self.path, self._vars)
+        self.description_problems: list[str] = description_problems(self.path, self._vars, fmpy_problems)
         self._by_vr = {v.vr: v for v in self._vars}
         self._tmpdir: str | None = None
         self._api: FmiApi | None = None

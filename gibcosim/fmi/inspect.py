@@ -71,6 +71,14 @@ def fmi_api(md: Any) -> type[FmiApi]:
 def inspect_fmu(path: Path, fmi_type: str = "CoSimulation") -> Any:
     """Check an FMU file without loading native code; return its model description.
 
+    As :func:`inspect_and_validate`, without the problems.
+    """
+    return inspect_and_validate(path, fmi_type)[0]
+
+
+def inspect_and_validate(path: Path, fmi_type: str = "CoSimulation") -> tuple[Any, list[str]]:
+    """Check an FMU file without loading native code; its model description and fmpy's problems with it.
+
     Parameters
     ----------
     path : Path
@@ -80,8 +88,12 @@ def inspect_fmu(path: Path, fmi_type: str = "CoSimulation") -> Any:
 
     Returns
     -------
-    fmpy.model_description.ModelDescription
-        The model description, read without validation.
+    md : fmpy.model_description.ModelDescription
+        The model description.
+    problems : list of str
+        What :func:`fmpy.validation.validate_fmu` reports (XML schema, variable names,
+        model structure, ...), from the same single read of the model description (a
+        second read costs ~3 ms per FMU and run).
 
     Raises
     ------
@@ -89,8 +101,6 @@ def inspect_fmu(path: Path, fmi_type: str = "CoSimulation") -> Any:
         Missing file, corrupt archive, unreadable model description, unsupported FMI
         version or interface, or no binary for this platform (listing those present).
     """
-    import fmpy
-
     path = Path(path)
     if not path.is_file():
         raise InvalidInputError(f"{path}: FMU file not found")
@@ -103,14 +113,13 @@ def inspect_fmu(path: Path, fmi_type: str = "CoSimulation") -> Any:
                 raise InvalidInputError(f"{path}: the archive expands to {expanded / 2**20:.0f} MiB, more than the "
                                         f"{MAX_EXTRACTED_BYTES / 2**20:.0f} MiB an FMU may take (a zip bomb?)")
             names = zf.namelist()
+            backslashes = [f'The file path "{info.orig_filename}" contains a backslash.'
+                           for info in zf.filelist if "\\" in info.orig_filename]
     except (zipfile.BadZipFile, OSError, EOFError) as exc:
         raise InvalidInputError(f"{path}: corrupted FMU archive ({exc})") from None
     if "modelDescription.xml" not in names:
         raise InvalidInputError(f"{path}: no modelDescription.xml in the archive: not an FMU")
-    try:
-        md = fmpy.read_model_description(str(path), validate=False)
-    except Exception as exc:  # fmpy raises bare exceptions for malformed XML
-        raise InvalidInputError(f"{path}: invalid modelDescription.xml ({exc})") from None
+    md, problems = _read_description(path, backslashes)
     if md.fmiVersion not in API_BY_VERSION:
         raise InvalidInputError(f"{path}: FMI version {md.fmiVersion} is not supported "
                                 f"(expected {', '.join(API_BY_VERSION)})")
@@ -136,7 +145,33 @@ def inspect_fmu(path: Path, fmi_type: str = "CoSimulation") -> Any:
         raise InvalidInputError(f"{path}: corrupted FMU archive ({exc})") from None
     if bad is not None:
         raise InvalidInputError(f"{path}: corrupted FMU archive (bad CRC in '{bad}')")
-    return md
+    return md, problems
+
+
+def _read_description(path: Path, backslashes: list[str]) -> tuple[Any, list[str]]:
+    """The model description and fmpy's problems with it, as ``validate_fmu`` finds them.
+
+    One validating read; only an FMU with problems is read a second time, without
+    validation (the description it runs with).
+    """
+    import fmpy
+    from fmpy.model_description import ValidationError
+
+    problems = list(backslashes)
+    md = None
+    try:
+        md = fmpy.read_model_description(str(path), validate=True, validate_variable_names=True,
+                                         validate_model_structure=True)
+    except ValidationError as exc:
+        problems = list(exc.problems)  # validate_fmu reports these instead of the path problems
+    except Exception as exc:
+        problems = [str(exc)]
+    if md is None:
+        try:
+            md = fmpy.read_model_description(str(path), validate=False)
+        except Exception as exc:  # fmpy raises bare exceptions for malformed XML
+            raise InvalidInputError(f"{path}: invalid modelDescription.xml ({exc})") from None
+    return md, problems
 
 
 def runtime_member(md: Any, name: str) -> bool:
@@ -166,7 +201,8 @@ def _first_bad_entry(zf: zipfile.ZipFile, names: Sequence[str]) -> str | None:
     return None
 
 
-def description_problems(path: Path, variables: Sequence[Variable]) -> list[str]:
+def description_problems(path: Path, variables: Sequence[Variable],
+                         fmpy_problems: Sequence[str] | None = None) -> list[str]:
     """What in an FMU's model description violates the standard without preventing a run.
 
     fmpy's validator (XML schema, unique and valid variable names, model structure,
@@ -179,6 +215,8 @@ def description_problems(path: Path, variables: Sequence[Variable]) -> list[str]
         The .fmu file (already checked by :func:`inspect_fmu`).
     variables : sequence of Variable
         The variable table of the FMU.
+    fmpy_problems : sequence of str, optional
+        fmpy's problems as :func:`inspect_and_validate` found them (else validated here).
 
     Returns
     -------
@@ -187,7 +225,7 @@ def description_problems(path: Path, variables: Sequence[Variable]) -> list[str]
     """
     from fmpy.validation import validate_fmu
 
-    problems = [str(p) for p in validate_fmu(str(path))]
+    problems = [str(p) for p in (validate_fmu(str(path)) if fmpy_problems is None else fmpy_problems)]
     no_unit = [v.name for v in variables if v.causality in (Causality.INPUT, Causality.OUTPUT) and not v.unit
                and VALUE_KINDS.get(v.type) == "real"]  # FMI gives units to reals only
     if no_unit:

@@ -242,10 +242,17 @@ static int fast_repr_positive(u64 m, int e, char *out) {
             break;
         }
     }
-    /* the fewest digits p that read back: valid(p) implies valid(p + 1) */
+    /* the fewest digits p that read back: valid(p) implies valid(p + 1). Most values of a
+     * simulation need 15 to 17: try those first, then bisect below 15 */
     u64 cand = 0;
     int lo = 1, hi = 17;
     if (candidate(n_fx, i, h_fx, 17, &cand) != 1) return 0;
+    for (int p = 16; p >= 15 && lo < hi; p--) {
+        int ok = candidate(n_fx, i, h_fx, p, &cand);
+        if (ok < 0) return 0;
+        if (ok) hi = p;
+        else lo = p + 1;
+    }
     while (lo < hi) {
         int mid = (lo + hi) / 2;
         int ok = candidate(n_fx, i, h_fx, mid, &cand);

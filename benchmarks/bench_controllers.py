@@ -88,34 +88,37 @@ def per_step_us(make: Callable[[], Unit], steps: int, repeats: int) -> float:
     return best * 1e6
 
 
-def suite_seconds(scenario: Path, compiled: bool, work: Path) -> float:
+def suite_seconds(scenario: Path, compiled: bool, work: Path) -> tuple[float, str]:
     """Wall time of one run of ``scenario`` end to end (load, run, results files; no plots),
-    native or with the controller compiled (its FMU is built into the cache beforehand)."""
+    native or with the controller compiled (its FMU is built into the cache beforehand),
+    and which master loop ran it ("compiled": the C loop, or "python")."""
     path = scenario
     if compiled:
         path = scenario_variant(scenario, work / f"{scenario.stem}_compiled.yaml", {},
                                 compiled=("controller",))
         load_scenario(path).close()  # builds the FMU into the cache before timing
     t0 = time.perf_counter()
-    run_scenario(path, work / f"{scenario.stem}_{compiled}", plots=False, progress=False)
-    return time.perf_counter() - t0
+    outcome = run_scenario(path, work / f"{scenario.stem}_{compiled}", plots=False, progress=False)
+    return time.perf_counter() - t0, outcome.scenario.execution.loop
 
 
 def suite(repeats: int) -> None:
     """Best of ``repeats`` end-to-end runs per paper scenario, native and compiled
     alternating (so both see the same load), per scenario, total and ratio."""
-    print(f"\n{'scenario':<34}{'native s':>10}{'compiled s':>12}{'ratio':>8}")
+    print(f"\n{'scenario':<34}{'native s':>10}{'compiled s':>12}{'ratio':>8}  master loop (native/compiled)")
     total = [0.0, 0.0]
     with tempfile.TemporaryDirectory() as tmp:
         for scen in PAPER_SUITE:
             path = SCENARIOS / f"{scen}.yaml"
-            best = [float("inf"), float("inf")]
+            best, loops = [float("inf"), float("inf")], ["", ""]
             for _ in range(repeats):
                 for i, compiled in enumerate((False, True)):
-                    best[i] = min(best[i], suite_seconds(path, compiled, Path(tmp)))
+                    seconds, loops[i] = suite_seconds(path, compiled, Path(tmp))
+                    best[i] = min(best[i], seconds)
             total[0] += best[0]
             total[1] += best[1]
-            print(f"{scen:<34}{best[0]:>10.3f}{best[1]:>12.3f}{best[0] / best[1]:>8.2f}", flush=True)
+            print(f"{scen:<34}{best[0]:>10.3f}{best[1]:>12.3f}{best[0] / best[1]:>8.2f}  {loops[0]}/{loops[1]}",
+                  flush=True)
     print(f"{'total (sum of bests)':<34}{total[0]:>10.3f}{total[1]:>12.3f}{total[0] / total[1]:>8.2f}")
 
 

@@ -3,10 +3,10 @@
 Rows go into one preallocated array (which is also the in-memory result); the CSV text
 is made and written per block of :data:`FLUSH_EVERY` rows, not per row.
 
-Values are written with Python's shortest round-trip float repr (made in C by the very
-formatter ``repr`` calls, :func:`~gibcosim.cosim.compiled_loop.csv_rows`, when the
-compiled library is available), so a results file reads
-back bit-exactly and the same run gives a byte-identical file. The time column is the
+Values are written as Python's shortest round-trip float repr (made in C by
+:func:`~gibcosim.cosim.compiled_loop.csv_rows` when the compiled library is available:
+the same text, without a Python float per value), so a results file reads back
+bit-exactly and the same run gives a byte-identical file. The time column is the
 master's exact grid time (``0.3``, not ``0.30000000000000004``).
 
 A multi-rate unit (``every = n``) is read only on the rows where a step of it completes

@@ -69,8 +69,11 @@ def accuracy(qp: QPAllocator, taus: np.ndarray) -> float:
     return worst
 
 
-def unit_step_us(method: str, taus: np.ndarray, calls: int, repeats: int, **params) -> float:
+def unit_step_us(method: str, taus: np.ndarray, calls: int, repeats: int, exact: bool = True,
+                 **params) -> float:
     unit = AllocationUnit("alloc", method=method, **params)
+    if not exact:  # the solver's raw answer, for the cost of the polish (not a unit parameter)
+        unit.allocator._polisher = None
     unit.setup(0.0, None)
     unit.enter_initialization()
     unit.exit_initialization()
@@ -119,8 +122,9 @@ def main() -> None:
     layout = default_layout()
     solvers = [s for s in available_qp_solvers() if s in ("daqp", "qpoases", "highs")]
     rows = []
-    for solver in solvers:
-        qp = QPAllocator(layout, solver=solver)
+    for solver, exact in [(s, True) for s in solvers] + [("daqp", False)]:
+        qp = QPAllocator(layout, solver=solver, exact=exact)
+        label = f"qp/{solver}" if exact else f"qp/{solver} raw"
         taus = demands(qp, 200)
         err = accuracy(qp, taus)
         u_prev = [qp.solve_extended(taus[0])]
@@ -136,12 +140,12 @@ def main() -> None:
             qp._eval()
 
         try:
-            rows.append((f"qp/{solver}", best_us(raw, args.calls, args.repeats),
+            rows.append((label, best_us(raw, args.calls, args.repeats),
                          best_us(hot, args.calls, args.repeats),
-                         unit_step_us("qp", taus, args.calls, args.repeats, solver=solver), err))
+                         unit_step_us("qp", taus, args.calls, args.repeats, solver=solver, exact=exact), err))
         except AllocationError as exc:  # report a solver that fails instead of stopping
-            print(f"qp/{solver}: failed on a rate-limited step: {exc}")
-            rows.append((f"qp/{solver}", float("nan"), float("nan"), float("nan"), err))
+            print(f"{label}: failed on a rate-limited step: {exc}")
+            rows.append((label, float("nan"), float("nan"), float("nan"), err))
     pinv = PseudoInverseAllocator(layout)
     taus = demands(QPAllocator(layout), 200)
     rows.append(("pinv", float("nan"),

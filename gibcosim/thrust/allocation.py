@@ -365,6 +365,10 @@ class QPAllocator(_ExtendedAllocator):
         Options for ``casadi.conic`` (replace :data:`SOLVER_OPTIONS` [solver]).
     polygon_sides : int, optional
         Sides of the azimuth thrust-disk polygon.
+    exact : bool, optional
+        Polish the solver's answer into the exact optimum (default; layouts without
+        azimuths, see :class:`_ActiveSetPolisher`). False: the solver's answer as it is
+        (for comparisons).
 
     Raises
     ------
@@ -375,7 +379,7 @@ class QPAllocator(_ExtendedAllocator):
     def __init__(self, layout: ThrusterLayout, weights: Weights = None,
                  slack_weight: float = DEFAULT_SLACK_WEIGHT, solver: str = "daqp",
                  solver_options: Mapping[str, Any] | None = None,
-                 polygon_sides: int = DEFAULT_POLYGON_SIDES) -> None:
+                 polygon_sides: int = DEFAULT_POLYGON_SIDES, exact: bool = True) -> None:
         import casadi as ca  # here, not at module level: only the QP method needs CasADi
 
         super().__init__(layout, weights, polygon_sides)
@@ -426,6 +430,7 @@ class QPAllocator(_ExtendedAllocator):
         for i, arr in enumerate((self._lbx, self._ubx, self._lba, self._uba)):
             self._buffer.set_arg(i, memoryview(arr))
         self._buffer.set_res(0, memoryview(self._z))
+        self._polisher = _ActiveSetPolisher(self) if exact and p == 0 else None
 
     @property
     def Q(self) -> np.ndarray:
@@ -499,6 +504,8 @@ class QPAllocator(_ExtendedAllocator):
             raise AllocationError(f"QP allocation ({self.solver}) returned non-finite values for tau = {tau.tolist()}")
         # a solver may overshoot a bound by its tolerance (~1e-8); the limits are hard
         un = np.minimum(np.maximum(un, self._lbx[:m]), self._ubx[:m])
+        if self._polisher is not None:
+            un = self._polisher.polish(un, tn)
         for i, k in self._az:
             t = self.layout.thrusters[i]
             mag = math.hypot(un[k], un[k + 1])
@@ -529,6 +536,78 @@ class QPAllocator(_ExtendedAllocator):
         tau = np.asarray(tau, dtype=float)
         u = self.solve_extended(tau, failed_mask(self.layout, failed), u_prev, dt)
         return self._result(u, tau, alpha_prev)
+
+
+class _ActiveSetPolisher:
+    """Makes a box-only QP allocation exact: the solver's active set, solved exactly.
+
+    A QP solver stops within its tolerances, and with the large slack weight its
+    multipliers grow like q·‖slack‖ when τ is beyond reach, so DAQP's point is off by up
+    to ~1e-6 there and jumps by that much when τ changes in its last bit. The polish takes
+    the variables the solver put at (within :data:`ACTIVE_TOL` of) a bound, solves that
+    active set exactly (:func:`gibcosim.thrust.box_qp.active_set_point`, the solve the
+    exported FMU uses) and checks primal and dual feasibility to :data:`KKT_TOL`; if the
+    check fails, the optimum comes from the enumeration of all 3^m active sets
+    (:func:`gibcosim.thrust.box_qp.enumerated_qp`, the exported FMU's law).
+    """
+
+    #: Distance to a bound (normalised thrust) within which the solver's variable counts as
+    #: at the bound; the KKT check catches a wrong guess.
+    ACTIVE_TOL = 1e-5
+    #: Largest primal and relative dual infeasibility of an accepted active set.
+    KKT_TOL = 1e-12
+    #: Largest difference (normalised thrust) of the solver's point from the exact one
+    #: for which the solver's point is kept (rounding: measured ≤ 4.4e-16 where the
+    #: demand is attainable).
+    KEEP_TOL = 1e-14
+
+    def __init__(self, qp: QPAllocator) -> None:
+        from gibcosim.thrust.box_qp import active_set_point
+
+        m = qp.m
+        self._qp = qp
+        self._lo, self._hi = np.zeros(m), np.zeros(m)
+        self._tn = np.zeros(3)
+        self._inv_q = np.array([1.0 / qp.slack_weight])
+        self._u, self._violation = np.zeros(m), np.zeros(1)
+        self._fun = active_set_point(qp._Bn)
+        # zero copy, as for the solver: these arrays are only ever modified in place
+        self._buffer, self._eval = self._fun.buffer()
+        args = (self._lo, self._hi, qp._lbx[:m], qp._ubx[:m], qp._w_cols, self._tn, self._inv_q)
+        for i, arr in enumerate(args):
+            self._buffer.set_arg(i, memoryview(arr))
+        self._buffer.set_res(0, memoryview(self._u))
+        self._buffer.set_res(1, memoryview(self._violation))
+        self._enumerated = None
+        #: steps polished / sent to the enumeration (diagnostics for tests and benchmarks)
+        self.polished = 0
+        self.enumerated = 0
+
+    def polish(self, un: np.ndarray, tn: np.ndarray) -> np.ndarray:
+        """The exact optimum û for the bounds in the allocator's buffers and τ̂ = ``tn``."""
+        qp, m = self._qp, self._qp.m
+        lb, ub = qp._lbx[:m], qp._ubx[:m]
+        np.less_equal(un, lb + self.ACTIVE_TOL, out=self._lo, casting="unsafe")
+        np.greater_equal(un, ub - self.ACTIVE_TOL, out=self._hi, casting="unsafe")
+        self._hi *= 1.0 - self._lo  # lb = ub (failed thruster, closed rate window): "lower"
+        self._tn[:] = tn
+        self._eval()
+        self.polished += 1
+        u = self._u if self._violation[0] <= self.KKT_TOL else self.enumerate(tn)
+        u = np.minimum(np.maximum(u, lb), ub)
+        # where the solver was exact already (to rounding), its answer stands: runs that
+        # never needed the polish stay bit-identical to the solver's
+        return un if np.max(np.abs(u - un)) <= self.KEEP_TOL else u
+
+    def enumerate(self, tn: np.ndarray) -> np.ndarray:
+        """The optimum by enumeration of every active set (slow; the fallback)."""
+        from gibcosim.thrust.box_qp import enumerated_qp
+
+        if self._enumerated is None:
+            self._enumerated = enumerated_qp(self._qp._Bn)
+        qp, m = self._qp, self._qp.m
+        self.enumerated += 1
+        return np.asarray(self._enumerated(qp._lbx[:m], qp._ubx[:m], qp._w_cols, tn, self._inv_q[0])).ravel()
 
 
 def available_qp_solvers(

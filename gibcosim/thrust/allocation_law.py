@@ -14,20 +14,17 @@ method and ``polygon_sides``.
 ``method: qp`` exports for layouts without azimuth thrusters (all thrust scenarios):
 the QP of :class:`~gibcosim.thrust.allocation.QPAllocator` (same weights, slack penalty,
 box with failures and the rate window clipped into the thrust limits, first command not
-rate limited) solved *exactly by enumeration of the active set*: with σ eliminated, for
-each of the 3^m assignments of the m thrust variables to {free, at lower, at upper} the
-KKT system reduces to one 3 × 3 solve,
-
-    û_F = W_F⁻¹ B̂_Fᵀ (B̂_F W_F⁻¹ B̂_Fᵀ + I/q)⁻¹ (τ̂ − B̂_A û_A),
-
+rate limited) solved *exactly by enumeration of the active set*
+(:func:`gibcosim.thrust.box_qp.enumerated_qp`): for each of the 3^m assignments of the m
+thrust variables to {free, at lower, at upper} the KKT system is one small linear solve,
 and the optimum is the assignment whose point is primal feasible on the free and dual
 feasible on the bound variables (the QP is strictly convex: that point is unique); the
 map takes the assignment of least KKT violation (a ``mapaccum`` over the 3^m sets, so
-the C loops). No iteration count, no tolerance of its own: the result is the exact
-optimum to rounding. The native DAQP stops at its tolerances instead, so the two differ
-by DAQP's accuracy (measured ≤ 5.8e-9 of the normalised thrust over the native
-``pid_thrust_saturating`` run replayed open loop). Layouts with azimuths (polygon rows)
-or more than :data:`MAX_ENUMERATED` extended variables are refused.
+the C loops). No iteration count, no tolerance of its own: the exact optimum to
+rounding. The native unit polishes its solver's answer with the same per-set solve
+(:func:`gibcosim.thrust.box_qp.active_set_point`), so both give the exact optimum.
+Layouts with azimuths (polygon rows) or more than :data:`MAX_ENUMERATED` extended
+variables are refused.
 
 Why not a CasADi conic plugin: of those that generate C here, only ``qrqp`` needs no
 library outside the FMU (the generated daqp code includes ``<daqp/api.h>``), and on the
@@ -41,16 +38,15 @@ listed in the unit's ``failed``), for the QP ``slack_weight``.
 
 from __future__ import annotations
 
-import itertools
 import math
 
 import casadi as ca
-import numpy as np
 
 from gibcosim.errors import InvalidInputError
 from gibcosim.export.stepmap import StepMapModel, floor_mod
 from gibcosim.thrust.allocation import QPAllocator
 from gibcosim.thrust.allocation_unit import SATURATION_TOL, AllocationUnit
+from gibcosim.thrust.box_qp import enumerated_qp
 from gibcosim.thrust.layout import Thruster
 
 #: Largest number of extended thrust variables the QP enumeration takes (3^8 = 6561 sets).
@@ -65,51 +61,6 @@ def azimuth_angle(t: Thruster, fx: ca.MX, fy: ca.MX) -> ca.MX:
     centre = 0.5 * (t.angle_min + t.angle_max)
     a = centre + floor_mod(a - centre + math.pi, 2.0 * math.pi) - math.pi
     return ca.fmin(ca.fmax(a, t.angle_min), t.angle_max)
-
-
-def active_set_point(Bn: np.ndarray) -> ca.Function:
-    """KKT point of one active-set assignment of the box-constrained allocation QP.
-
-    ``(lo, hi, lb, ub, w, tn, inv_q) -> (û, violation)``: ``lo``/``hi`` are 0/1 masks of
-    the variables held at their lower/upper bound (the others are free), ``w`` the weights
-    on û, ``tn`` = τ̂ the normalised demand, ``inv_q`` = 1/q. The violation is the largest
-    primal infeasibility of a free variable or dual infeasibility (wrong-signed gradient)
-    of a bound one: zero at the optimum.
-    """
-    m = Bn.shape[1]
-    lo, hi, lb, ub, w = (ca.SX.sym(n, m) for n in ("lo", "hi", "lb", "ub", "w"))
-    tn, inv_q = ca.SX.sym("tn", 3), ca.SX.sym("inv_q")
-    free = 1 - lo - hi
-    fixed = lo * lb + hi * ub
-    B = ca.DM(Bn)
-    winv = free / w
-    lam = ca.solve(B @ ca.diag(winv) @ B.T + inv_q * ca.DM.eye(3), tn - B @ fixed)
-    Btlam = B.T @ lam
-    u = winv * Btlam + fixed
-    grad = 2 * w * u - 2 * Btlam  # of ûᵀWû + q‖B̂û − τ̂‖²; zero on the free variables
-    violation = ca.mmax(ca.vertcat(free * ca.fmax(lb - u, 0), free * ca.fmax(u - ub, 0),
-                                   lo * ca.fmax(-grad, 0), hi * ca.fmax(grad, 0)))
-    return ca.Function("alloc_active_set", [lo, hi, lb, ub, w, tn, inv_q], [u, violation])
-
-
-def enumerated_qp(Bn: np.ndarray) -> ca.Function:
-    """``(lb, ub, w, tn, inv_q) -> û``: the QP optimum over all 3^m active sets (MX)."""
-    m = Bn.shape[1]
-    point = active_set_point(Bn)
-    best = ca.SX.sym("best", m + 1)
-    lo, hi, lb, ub, w = (ca.SX.sym(n, m) for n in ("lo", "hi", "lb", "ub", "w"))
-    tn, inv_q = ca.SX.sym("tn", 3), ca.SX.sym("inv_q")
-    u, v = point(lo, hi, lb, ub, w, tn, inv_q)
-    better = v < best[m]  # strict: the first of equally good sets is kept
-    pick = ca.Function("alloc_pick", [best, lo, hi, lb, ub, w, tn, inv_q],
-                       [ca.vertcat(ca.if_else(better, u, best[:m]), ca.if_else(better, v, best[m]))])
-    sets = np.array(list(itertools.product((0, 1, 2), repeat=m)), dtype=float).T
-    n = sets.shape[1]
-    scan = pick.mapaccum("alloc_enumerate", n, [0], [0])
-    args = [ca.MX.sym(k, m) for k in ("lb", "ub", "w")] + [ca.MX.sym("tn", 3), ca.MX.sym("inv_q")]
-    acc = scan(ca.vertcat(ca.DM.zeros(m), ca.inf), ca.DM(sets == 1), ca.DM(sets == 2),
-               *[ca.repmat(x, 1, n) for x in args])
-    return ca.Function("alloc_qp_enumerated", args, [acc[:m, n - 1]])
 
 
 def allocation_model(unit: AllocationUnit, model_name: str, sample_period: float) -> StepMapModel:

@@ -1,0 +1,110 @@
+"""Exact solution of the box-constrained allocation QP, one active set at a time.
+
+The QP of :class:`gibcosim.thrust.allocation.QPAllocator` without azimuths, with the
+slack eliminated, in normalised thrust û::
+
+    min  ûᵀ W û + q ‖B̂ û − τ̂‖²     s.t.  lb ≤ û ≤ ub
+
+is strictly convex, so its optimum is unique and a continuous, piecewise affine function
+of (τ̂, lb, ub). Given an *active set* (every variable free, at its lower or at its upper
+bound) the optimum of that set is one linear solve; the set is optimal when that point is
+primal feasible on the free variables and dual feasible (gradient of the right sign) on
+the bound ones. Both the native allocation (which polishes its QP solver's answer with
+the solver's active set) and the exported FMU (which enumerates all 3^m sets) use the
+CasADi functions below, so there is one definition of that solve.
+
+Which solve: with r = τ̂ − B̂_A û_A the residual left to the free set F,
+
+* ``|F| ≥ 3`` (range space, 3 × 3): λ = (B̂_F W_F⁻¹ B̂_Fᵀ + I/q)⁻¹ r, û_F = W_F⁻¹ B̂_Fᵀ λ;
+* ``|F| ≤ 2`` (null space of the fixed variables, |F| × |F|):
+  (W_F + q B̂_FᵀB̂_F) û_F = q B̂_Fᵀ r, λ = q (τ̂ − B̂ û).
+
+The two are the same point (push-through identity) but not the same rounding: with fewer
+than three free columns B̂_F W_F⁻¹ B̂_Fᵀ is singular, the 3 × 3 matrix has condition ~q,
+λ grows like q·‖r‖ when the demand is beyond reach, and û_F = W_F⁻¹B̂_Fᵀλ is then the
+difference of numbers of that size: it moves by ulp(q‖r‖) (measured 9.3e-10 in
+``pid_thrust_saturating``) when τ changes in its last bit. The small system has no such
+cancellation.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import casadi as ca
+import numpy as np
+
+#: Free variables up to which the small (|F| × |F|) system is used instead of the 3 × 3 one.
+SMALL_FREE_SET = 2
+
+
+def _first_free(free: ca.SX, j: int) -> ca.SX:
+    """One-hot column of the (j+1)-th free variable (zero if there are fewer)."""
+    count = ca.cumsum(free)
+    return ca.vertcat(*[free[k] * (count[k] == j + 1) for k in range(free.shape[0])])
+
+
+def active_set_point(Bn: np.ndarray) -> ca.Function:
+    """KKT point of one active-set assignment of the box-constrained allocation QP.
+
+    ``(lo, hi, lb, ub, w, tn, inv_q) -> (û, violation)``: ``lo``/``hi`` are 0/1 masks of
+    the variables held at their lower/upper bound (the others are free), ``w`` the weights
+    on û, ``tn`` = τ̂ the normalised demand, ``inv_q`` = 1/q. The violation is the largest
+    primal infeasibility of a free variable or dual infeasibility (wrong-signed gradient)
+    of a bound one, the latter relative to 1 + the size of the terms the gradient is
+    computed from (2w|û_k| + 2|B̂_k|ᵀ|λ|, so that its rounding is ~eps whatever λ is):
+    zero at the optimum.
+    """
+    m = Bn.shape[1]
+    lo, hi, lb, ub, w = (ca.SX.sym(n, m) for n in ("lo", "hi", "lb", "ub", "w"))
+    tn, inv_q = ca.SX.sym("tn", 3), ca.SX.sym("inv_q")
+    free = 1 - lo - hi
+    fixed = lo * lb + hi * ub
+    B = ca.DM(Bn)
+    r = tn - B @ fixed
+    # range space: 3 × 3
+    winv = free / w
+    lam_range = ca.solve(B @ ca.diag(winv) @ B.T + inv_q * ca.DM.eye(3), r)
+    u_range = winv * (B.T @ lam_range) + fixed
+    # null space of the fixed variables: the first SMALL_FREE_SET free columns, the
+    # unused ones padded with identity rows
+    S = ca.horzcat(*[_first_free(free, j) for j in range(SMALL_FREE_SET)])
+    pad = ca.vertcat(*[ca.sum1(S[:, j]) == 0 for j in range(SMALL_FREE_SET)])
+    BS = B @ S
+    K = S.T @ ca.diag(w) @ S + (BS.T @ BS) / inv_q + ca.diag(pad)
+    u_null = S @ ca.solve(K, (BS.T @ r) / inv_q) + fixed
+    small = ca.sum1(free) <= SMALL_FREE_SET
+    u = ca.if_else(small, u_null, u_range)
+    lam = ca.if_else(small, (tn - B @ u) / inv_q, lam_range)
+    grad = 2 * w * u - 2 * B.T @ lam  # of ûᵀWû + q‖B̂û − τ̂‖²; zero on the free variables
+    # the gradient is a difference of terms of this size; its rounding is ~eps times it
+    size = 1 + 2 * w * ca.fabs(u) + 2 * ca.fabs(B).T @ ca.fabs(lam)
+    # a variable with lb = ub (failed thruster, closed rate window) is fixed: either sign
+    dual = (ub > lb) / size
+    violation = ca.mmax(ca.vertcat(free * ca.fmax(lb - u, 0), free * ca.fmax(u - ub, 0),
+                                   lo * dual * ca.fmax(-grad, 0), hi * dual * ca.fmax(grad, 0)))
+    return ca.Function("alloc_active_set", [lo, hi, lb, ub, w, tn, inv_q], [u, violation])
+
+
+def enumerated_qp(Bn: np.ndarray) -> ca.Function:
+    """``(lb, ub, w, tn, inv_q) -> û``: the QP optimum over all 3^m active sets (MX).
+
+    The assignment of least violation wins (the first of equally good ones): the exact
+    optimum to rounding, no iteration count and no tolerance.
+    """
+    m = Bn.shape[1]
+    point = active_set_point(Bn)
+    best = ca.SX.sym("best", m + 1)
+    lo, hi, lb, ub, w = (ca.SX.sym(n, m) for n in ("lo", "hi", "lb", "ub", "w"))
+    tn, inv_q = ca.SX.sym("tn", 3), ca.SX.sym("inv_q")
+    u, v = point(lo, hi, lb, ub, w, tn, inv_q)
+    better = v < best[m]  # strict: the first of equally good sets is kept
+    pick = ca.Function("alloc_pick", [best, lo, hi, lb, ub, w, tn, inv_q],
+                       [ca.vertcat(ca.if_else(better, u, best[:m]), ca.if_else(better, v, best[m]))])
+    sets = np.array(list(itertools.product((0, 1, 2), repeat=m)), dtype=float).T
+    n = sets.shape[1]
+    scan = pick.mapaccum("alloc_enumerate", n, [0], [0])
+    args = [ca.MX.sym(k, m) for k in ("lb", "ub", "w")] + [ca.MX.sym("tn", 3), ca.MX.sym("inv_q")]
+    acc = scan(ca.vertcat(ca.DM.zeros(m), ca.inf), ca.DM(sets == 1), ca.DM(sets == 2),
+               *[ca.repmat(x, 1, n) for x in args])
+    return ca.Function("alloc_qp_enumerated", args, [acc[:m, n - 1]])

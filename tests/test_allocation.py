@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import math
+from fractions import Fraction
 
 import numpy as np
 import pytest
 from scipy.optimize import lsq_linear
 
 from gibcosim.thrust.allocation import (
+    ActiveSetPolisher,
     PseudoInverseAllocator,
     QPAllocator,
     available_qp_solvers,
@@ -152,14 +154,110 @@ def test_azimuth_nonconvex_range_rejected():
         QPAllocator(layout_from_dict(data))
 
 
+def _saturating_walk(qp: QPAllocator, steps: int, seed: int):
+    """A random walk of τ mostly beyond the thrusters' reach, rate limited (Δt = 0.1 s),
+    one thruster failed in the second half: yields (τ, failed, u_prev, dt) per step,
+    u_prev the previous answer of ``qp``."""
+    rng = np.random.default_rng(seed)
+    tau, u_prev = np.zeros(3), None
+    for k in range(steps):
+        tau = np.clip(tau + rng.normal(0.0, 0.15, 3) * qp.tau_ref, -1.5 * qp.tau_ref, 1.5 * qp.tau_ref)
+        failed = np.arange(len(LAYOUT)) == 1 if k >= steps // 2 else None
+        dt = None if u_prev is None else 0.1
+        yield tau.copy(), failed, u_prev, dt
+        u_prev = qp.solve_extended(tau, failed, u_prev, dt)
+
+
+def _solve_fractions(M: list[list[Fraction]], b: list[Fraction]) -> list[Fraction]:
+    """Gaussian elimination in exact rational arithmetic (M nonsingular)."""
+    n = len(b)
+    A = [row[:] + [b[i]] for i, row in enumerate(M)]
+    for j in range(n):
+        piv = next(i for i in range(j, n) if A[i][j] != 0)
+        A[j], A[piv] = A[piv], A[j]
+        for i in range(j + 1, n):
+            f = A[i][j] / A[j][j]
+            A[i] = [a - f * c for a, c in zip(A[i], A[j])]
+    x = [Fraction(0)] * n
+    for i in reversed(range(n)):
+        x[i] = (A[i][n] - sum(A[i][k] * x[k] for k in range(i + 1, n))) / A[i][i]
+    return x
+
+
+def _exact_optimum(qp: QPAllocator, un: np.ndarray, tau: np.ndarray) -> list[Fraction]:
+    """The optimum of the allocation QP (σ eliminated, normalised û) for the active set
+    of ``un``, in exact rational arithmetic on the same floating-point data, after
+    checking that this active set satisfies the KKT conditions exactly."""
+    m = qp.m
+    lb, ub = qp._lbx[:m], qp._ubx[:m]  # the box of the step just solved
+    F = lambda x: Fraction(float(x))  # noqa: E731 (exact: every double is a rational)
+    B = [[F(x) for x in row] for row in qp._Bn]
+    w, q = [F(x) for x in qp._w_cols], 1 / F(1.0 / qp.slack_weight)  # q as the solve sees it
+    tn = [F(x) for x in tau / qp.tau_ref]
+    # at a bound: within the allocator's KEEP_TOL (where the solver's own answer was
+    # exact to that, it is kept, and need not sit on the bound to the bit)
+    at_lb = un <= lb + ActiveSetPolisher.KEEP_TOL
+    at_ub = ~at_lb & (un >= ub - ActiveSetPolisher.KEEP_TOL)
+    free = [k for k in range(m) if not (at_lb[k] or at_ub[k])]
+    u = [F(lb[k] if at_lb[k] else ub[k]) for k in range(m)]
+    r = [tn[i] - sum(B[i][k] * u[k] for k in range(m) if k not in free) for i in range(3)]
+    M = [[(w[a] if a == b else 0) + q * sum(B[i][a] * B[i][b] for i in range(3)) for b in free] for a in free]
+    sol = _solve_fractions(M, [q * sum(B[i][a] * r[i] for i in range(3)) for a in free]) if free else []
+    for k, x in zip(free, sol):
+        u[k] = x
+    res = [sum(B[i][k] * u[k] for k in range(m)) - tn[i] for i in range(3)]
+    for k in range(m):
+        grad = 2 * w[k] * u[k] + 2 * q * sum(B[i][k] * res[i] for i in range(3))
+        if k in free:
+            assert F(lb[k]) <= u[k] <= F(ub[k]), f"free variable {k} leaves its box"
+        elif lb[k] < ub[k]:
+            assert (grad >= 0) if at_lb[k] else (grad <= 0), f"bound {k}: multiplier of the wrong sign"
+    return u
+
+
+def test_qp_answer_is_the_exact_optimum_and_continuous_in_tau():
+    """Saturating random walk with rate limits and a failure: the QP allocation's answer
+    is the exact optimum (its active set checked, and its point compared, in exact
+    rational arithmetic) to 1e-15, and moving τ by a few ulps moves it by ≤ 1e-14
+    (measured 1.3e-16 and 6.7e-16). The solver's raw answer (``exact=False``) is off by
+    more than 1e-9 on the same walk (measured 9.4e-9)."""
+    qp, raw = QPAllocator(LAYOUT), QPAllocator(LAYOUT, exact=False)
+    c = qp.limits.c
+    worst = worst_raw = worst_move = 0.0
+    saturated = 0
+    for k, (tau, failed, u_prev, dt) in enumerate(_saturating_walk(qp, 120, SEED + 7)):
+        un = qp.solve_extended(tau, failed, u_prev, dt) / c
+        if k % 3 == 0:
+            exact = np.array([float(x) for x in _exact_optimum(qp, un, tau)])
+            worst = max(worst, float(np.max(np.abs(un - exact))))
+            worst_raw = max(worst_raw, float(np.max(np.abs(raw.solve_extended(tau, failed, u_prev, dt) / c - exact))))
+        saturated += int(np.linalg.norm(qp._Bn @ un - tau / qp.tau_ref) > 1e-3)
+        for ulps in (1, -3):
+            moved = qp.solve_extended(tau * (1.0 + ulps * np.finfo(float).eps), failed, u_prev, dt) / c
+            worst_move = max(worst_move, float(np.max(np.abs(moved - un))))
+    assert worst < 1e-15 and worst_move < 1e-14, (worst, worst_move)
+    assert worst_raw > 1e-9 and saturated > 40
+
+
 def test_solvers_available_and_agree():
+    """DAQP and qpOASES give the same (exact) answer to 1e-12 on random and on saturating,
+    rate-limited demands; their raw answers differ by more than 1e-9."""
     solvers = available_qp_solvers()
     assert "daqp" in solvers and "qpoases" in solvers
     a, b = QPAllocator(LAYOUT, solver="daqp"), QPAllocator(LAYOUT, solver="qpoases")
     rng = np.random.default_rng(SEED + 5)
     for _ in range(30):
         tau = random_tau(rng, 2.0, a.tau_ref)
-        np.testing.assert_allclose(a.solve(tau).f / LAYOUT.f_max, b.solve(tau).f / LAYOUT.f_max, atol=1e-7)
+        np.testing.assert_allclose(a.solve(tau).f / LAYOUT.f_max, b.solve(tau).f / LAYOUT.f_max, rtol=0, atol=1e-12)
+    raw_a, raw_b = QPAllocator(LAYOUT, solver="daqp", exact=False), QPAllocator(LAYOUT, solver="qpoases", exact=False)
+    spread = 0.0
+    for tau, failed, u_prev, dt in _saturating_walk(a, 100, SEED + 8):
+        ua = a.solve_extended(tau, failed, u_prev, dt)
+        np.testing.assert_allclose(b.solve_extended(tau, failed, u_prev, dt) / a.limits.c, ua / a.limits.c,
+                                   rtol=0, atol=1e-12)
+        spread = max(spread, float(np.max(np.abs(raw_a.solve_extended(tau, failed, u_prev, dt)
+                                                 - raw_b.solve_extended(tau, failed, u_prev, dt)) / a.limits.c)))
+    assert spread > 1e-9
 
 
 # ---- the unit -------------------------------------------------------------------------

@@ -95,18 +95,14 @@ def test_exported_pinv_allocation_reproduces_native_run(tmp_path: Path, built_fm
     assert np.max(np.abs(native["thrusters.f_bow1"])) == 0.0  # the failure parameter is carried
 
 
-#: DAQP's default primal feasibility tolerance (normalised thrust), the accuracy the
-#: native QP allocation promises; the enumerated QP is exact to rounding.
-DAQP_PRIMAL_TOL = 1e-6
-
-
-def test_qp_law_matches_native_daqp_within_its_tolerance() -> None:
+def test_qp_law_matches_native_unit() -> None:
     """400 steps of a random walk of τ, mostly beyond the thrusters' capacity
     (rate limits and saturation active; bow2 failed by input in the second half), the
     law's state set to the native unit's previous command every step: the normalised
-    command agrees with DAQP's to DAQP_PRIMAL_TOL, and the law's point is the exact
-    optimum (no set of the enumeration does better: checked against scipy's SLSQP
-    objective at its solution)."""
+    command and every output agree with the native unit's to 1e-12 of scale (both are the
+    exact optimum: the native unit polishes DAQP's answer, the law enumerates), and the
+    law's point is the optimum (no feasible point with a lower objective: checked against
+    scipy's SLSQP at its solution)."""
     from scipy.optimize import minimize
 
     unit = AllocationUnit("a", method="qp", weights={"main_port": 2.0})
@@ -121,6 +117,7 @@ def test_qp_law_matches_native_daqp_within_its_tolerance() -> None:
     ins, outs = [v.name for v in model.inputs], [v.name for v in model.outputs]
     i_in = np.array([unit.index[k] for k in ins])
     i_out = np.array([unit.index[k] for k in outs])
+    scale = np.concatenate((np.full(n, 8e5), alloc.tau_ref, alloc.tau_ref, [1.0, 1.0]))
     rng = np.random.default_rng(5)
     tau = np.zeros(3)
     worst, saturated_steps, checked = 0.0, 0, 0
@@ -138,7 +135,7 @@ def test_qp_law_matches_native_daqp_within_its_tolerance() -> None:
         u_law = np.asarray(model.step_fn(u, d, p, 0.1)).ravel()[:m]
         worst = max(worst, float(np.max(np.abs(u_law - unit._u) / alloc.limits.c)))
         saturated_steps += int(y_native[outs.index("saturated")])
-        np.testing.assert_allclose(y_law[:n], y_native[:n], rtol=0, atol=DAQP_PRIMAL_TOL * 8e5)
+        np.testing.assert_array_less(np.abs(y_law - y_native) / scale, 1e-12)
         if k % 40 == 0:  # the exact optimum: no feasible point with a lower objective
             lb, ub = alloc.bounds(u[3:] >= 0.5, unit._u_prev, None if unit._t_prev is None else 0.1)
             c = alloc.limits.c
@@ -150,7 +147,7 @@ def test_qp_law_matches_native_daqp_within_its_tolerance() -> None:
             assert objective(u_law / c) <= ref.fun * (1 + 1e-9) + 1e-12
             checked += 1
         unit.do_step(0.1 * k, 0.1)
-    assert worst < DAQP_PRIMAL_TOL and saturated_steps > 50 and checked == 10
+    assert worst < 1e-12 and saturated_steps > 50 and checked == 10
 
 
 def test_qp_export_refuses_azimuths() -> None:
@@ -172,15 +169,11 @@ def _worst(a: dict, b: dict) -> float:
 @pytest.mark.slow
 @pytest.mark.parametrize("scenario", THRUST_RUNS)
 def test_exported_qp_allocation_reproduces_thrust_run(scenario: str, tmp_path: Path, built_fmus: dict) -> None:
-    """Thrust scenarios with `allocation: {fmu: exported.fmu}` against the native run (DAQP).
-
-    Attainable demand: 1e-9 relative on every signal (measured <= 6.7e-15), slack_norm
-    within DAQP's primal tolerance. ``*_saturating*``: the QP sits on its limits and DAQP
-    stops within its tolerance, which the loop carries; the reference is the native unit
-    with its other tested solver (qpOASES): measured, the exported run deviates from
-    DAQP's exactly as much as qpOASES's does (1.2e-7 ... 3.1e-3) and lies within 3.3e-8 of
-    qpOASES's. Required: within 2x of the DAQP-qpOASES spread, and 10x closer to qpOASES.
-    """
+    """Thrust scenarios with `allocation: {fmu: exported.fmu}` against the native run:
+    1e-9 relative on every recorded signal, the saturating ones included (both are the
+    exact QP optimum; measured <= 1.1e-12, docs/controllers_as_fmus.md), slack_norm
+    (where the demand is attainable the 1/q residual of the formulation, ~1e-8, whose
+    relative rounding is large) to 1e-9 absolute."""
     path = SCENARIOS / f"{scenario}.yaml"
     fmu = export_scenario_unit(path, "allocation", tmp_path / "allocation.fmu")
     variant = scenario_variant(path, tmp_path / "exported.yaml", {"allocation": {"fmu": str(fmu)}})
@@ -188,14 +181,5 @@ def test_exported_qp_allocation_reproduces_thrust_run(scenario: str, tmp_path: P
     exported = run_columns(variant, tmp_path / "exported")
     assert set(native) == set(exported) and "thrusters.tau_X" in native
     deviation = _worst(native, exported)
-    if "saturating" not in scenario:
-        assert deviation < 1e-9
-        assert np.max(np.abs(native["allocation.slack_norm"] - exported["allocation.slack_norm"])) < DAQP_PRIMAL_TOL
-        return
-    qpoases = scenario_variant(path, tmp_path / "qpoases.yaml", {"allocation": {
-        "type": "allocation", "parameters": {"layout": "supply_vessel", "method": "qp", "solver": "qpoases"}}})
-    other = run_columns(qpoases, tmp_path / "qpoases")
-    spread = _worst(native, other)
-    assert spread > 1e-9  # the native solvers differ visibly here
-    assert deviation < 2 * spread, f"exported vs daqp {deviation:.3g}, qpoases vs daqp {spread:.3g}"
-    assert _worst(other, exported) < 0.1 * spread
+    assert deviation < 1e-9, f"{deviation:.3g}"
+    assert np.max(np.abs(native["allocation.slack_norm"] - exported["allocation.slack_norm"])) < 1e-9

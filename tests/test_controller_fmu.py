@@ -208,7 +208,7 @@ THRUST_RUNS = sorted(p.stem for p in SCENARIOS.glob("*thrust*.yaml"))
 
 def _worst(native: dict, other: dict) -> tuple[str, float]:
     diff = max_relative_difference(native, other)
-    diff.pop("allocation.slack_norm", None)  # QP residual at solver tolerance: see below
+    diff.pop("allocation.slack_norm", None)  # the QP residual: compared separately, see below
     worst = max(diff, key=diff.get)
     return worst, diff[worst]
 
@@ -218,17 +218,13 @@ def _worst(native: dict, other: dict) -> tuple[str, float]:
 def test_exported_controller_and_thrusters_reproduce_thrust_run(scenario: str, tmp_path: Path,
                                                                  built_fmus: dict) -> None:
     """Thrust scenarios with the controller and the thrusters as exported FMUs (the
-    allocation stays native: no exporter) against the native run.
+    allocation stays native) against the native run.
 
-    Where the demand is attainable: 1e-9 relative on every signal (measured ~1e-14).
-    ``allocation.slack_norm`` is the QP's residual at the solver's tolerance (~1e-8
-    while attainable); it is held to 1e-9 absolute there.
-
-    In the ``*_saturating*`` scenarios the QP sits on its limits and the native
-    allocation turns 1e-15 changes of τ into solver-tolerance jumps of its commands,
-    which the loop then carries: a native run whose allocation input is biased by 1e-9 N
-    (1e-14 relative) deviates from the unbiased one by 1e-8 … 5e-5. There the exported
-    run must stay within 10× of that native-vs-native deviation.
+    1e-9 relative on every signal, the ``*_saturating*`` scenarios included (the native
+    QP allocation gives the exact optimum, a continuous function of τ; measured
+    <= 9.1e-14, docs/controllers_as_fmus.md). ``allocation.slack_norm`` is the QP's
+    residual (the 1/q of the formulation, ~1e-8 while attainable, so its relative
+    rounding is large); it is held to 1e-9 absolute.
     """
     path = SCENARIOS / f"{scenario}.yaml"
     replace = {u: {"fmu": str(export_scenario_unit(path, u, tmp_path / f"{u}.fmu"))}
@@ -238,22 +234,9 @@ def test_exported_controller_and_thrusters_reproduce_thrust_run(scenario: str, t
     exported = run_columns(variant, tmp_path / "exported")
     assert set(native) == set(exported) and "thrusters.tau_X" in native
     worst, value = _worst(native, exported)
-    if "saturating" not in scenario:
-        assert value < 1e-9, f"{worst}: {value:.3g}"
-        slack = np.max(np.abs(native["allocation.slack_norm"] - exported["allocation.slack_norm"]))
-        assert slack < 1e-9
-        return
-    import yaml
-
-    biased = scenario_variant(path, tmp_path / "biased.yaml", {})
-    doc = yaml.safe_load(biased.read_text())
-    doc.setdefault("events", []).append({"time": 0.1, "bias": {"allocation.tau_X": 1e-9}})
-    biased.write_text(yaml.safe_dump(doc, sort_keys=False))
-    perturbed = run_columns(biased, tmp_path / "biased")
-    perturbed.pop("allocation.tau_X", None)  # the biased input itself, if recorded
-    _, sensitivity = _worst(native, perturbed)
-    assert sensitivity > 1e-9  # the loop is this sensitive on its own
-    assert value < 10 * sensitivity, f"{worst}: {value:.3g} vs native sensitivity {sensitivity:.3g}"
+    assert value < 1e-9, f"{worst}: {value:.3g}"
+    slack = np.max(np.abs(native["allocation.slack_norm"] - exported["allocation.slack_norm"]))
+    assert slack < 1e-9
 
 
 def test_thruster_failure_time_is_not_representable(tmp_path: Path) -> None:

@@ -367,7 +367,7 @@ class QPAllocator(_ExtendedAllocator):
         Sides of the azimuth thrust-disk polygon.
     exact : bool, optional
         Polish the solver's answer into the exact optimum (default; layouts without
-        azimuths, see :class:`_ActiveSetPolisher`). False: the solver's answer as it is
+        azimuths, see :class:`ActiveSetPolisher`). False: the solver's answer as it is
         (for comparisons).
 
     Raises
@@ -430,7 +430,7 @@ class QPAllocator(_ExtendedAllocator):
         for i, arr in enumerate((self._lbx, self._ubx, self._lba, self._uba)):
             self._buffer.set_arg(i, memoryview(arr))
         self._buffer.set_res(0, memoryview(self._z))
-        self._polisher = _ActiveSetPolisher(self) if exact and p == 0 else None
+        self._polisher = ActiveSetPolisher(self) if exact and p == 0 else None
 
     @property
     def Q(self) -> np.ndarray:
@@ -538,7 +538,7 @@ class QPAllocator(_ExtendedAllocator):
         return self._result(u, tau, alpha_prev)
 
 
-class _ActiveSetPolisher:
+class ActiveSetPolisher:
     """Makes a box-only QP allocation exact: the solver's active set, solved exactly.
 
     A QP solver stops within its tolerances, and with the large slack weight its

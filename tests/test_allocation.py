@@ -239,6 +239,20 @@ def test_qp_answer_is_the_exact_optimum_and_continuous_in_tau():
     assert worst_raw > 1e-9 and saturated > 40
 
 
+def test_polish_falls_back_to_the_enumeration_on_a_wrong_active_set():
+    """A solver answer whose active set is wrong (all free, for a demand beyond reach)
+    fails the KKT check; the enumeration of all active sets then gives the optimum."""
+    qp = QPAllocator(LAYOUT)
+    tau = 1.3 * qp.tau_ref * np.array([1.0, -1.0, 1.0])
+    tn = tau / qp.tau_ref
+    un = qp.solve_extended(tau) / qp.limits.c  # leaves this step's box in the buffers
+    exact = np.array([float(x) for x in _exact_optimum(qp, un, tau)])
+    assert qp._polisher.enumerated == 0
+    fallback = qp._polisher.polish(np.zeros(qp.m), tn)
+    assert qp._polisher.enumerated == 1
+    np.testing.assert_allclose(fallback, exact, rtol=0, atol=1e-15)
+
+
 def test_solvers_available_and_agree():
     """DAQP and qpOASES give the same (exact) answer to 1e-12 on random and on saturating,
     rate-limited demands; their raw answers differ by more than 1e-9."""

@@ -545,9 +545,10 @@ class ActiveSetPolisher:
     multipliers grow like q·‖slack‖ when τ is beyond reach, so DAQP's point is off by up
     to ~1e-6 there and jumps by that much when τ changes in its last bit. The polish takes
     the variables the solver put at (within :data:`ACTIVE_TOL` of) a bound, solves that
-    active set exactly (:func:`gibcosim.thrust.box_qp.active_set_point`, the solve the
-    exported FMU uses) and checks primal and dual feasibility to :data:`KKT_TOL`; if the
-    check fails, the optimum comes from the enumeration of all 3^m active sets
+    active set exactly (:func:`gibcosim.thrust.box_qp.polished_point` around
+    :func:`~gibcosim.thrust.box_qp.active_set_point`, the solve the exported FMU uses)
+    and checks primal and dual feasibility to :data:`KKT_TOL`; if the check fails, the
+    optimum comes from the enumeration of all 3^m active sets
     (:func:`gibcosim.thrust.box_qp.enumerated_qp`, the exported FMU's law).
     """
 
@@ -562,42 +563,35 @@ class ActiveSetPolisher:
     KEEP_TOL = 1e-14
 
     def __init__(self, qp: QPAllocator) -> None:
-        from gibcosim.thrust.box_qp import active_set_point
+        from gibcosim.thrust.box_qp import polished_point
 
         m = qp.m
         self._qp = qp
-        self._lo, self._hi = np.zeros(m), np.zeros(m)
-        self._tn = np.zeros(3)
+        self._un, self._tn = np.zeros(m), np.zeros(3)
         self._inv_q = np.array([1.0 / qp.slack_weight])
-        self._u, self._violation = np.zeros(m), np.zeros(1)
-        self._fun = active_set_point(qp._Bn)
+        self._u, self._ok = np.zeros(m), np.zeros(1)
+        self._fun = polished_point(qp._Bn, self.ACTIVE_TOL, self.KKT_TOL, self.KEEP_TOL)
         # zero copy, as for the solver: these arrays are only ever modified in place
         self._buffer, self._eval = self._fun.buffer()
-        args = (self._lo, self._hi, qp._lbx[:m], qp._ubx[:m], qp._w_cols, self._tn, self._inv_q)
+        args = (self._un, qp._lbx[:m], qp._ubx[:m], qp._w_cols, self._tn, self._inv_q)
         for i, arr in enumerate(args):
             self._buffer.set_arg(i, memoryview(arr))
         self._buffer.set_res(0, memoryview(self._u))
-        self._buffer.set_res(1, memoryview(self._violation))
-        self._enumerated = None
-        #: steps polished / sent to the enumeration (diagnostics for tests and benchmarks)
-        self.polished = 0
+        self._buffer.set_res(1, memoryview(self._ok))
+        self._enumerated: Any = None
+        #: steps sent to the enumeration (a diagnostic: the solver's active set was wrong)
         self.enumerated = 0
 
     def polish(self, un: np.ndarray, tn: np.ndarray) -> np.ndarray:
-        """The exact optimum û for the bounds in the allocator's buffers and τ̂ = ``tn``."""
-        qp, m = self._qp, self._qp.m
-        lb, ub = qp._lbx[:m], qp._ubx[:m]
-        np.less_equal(un, lb + self.ACTIVE_TOL, out=self._lo, casting="unsafe")
-        np.greater_equal(un, ub - self.ACTIVE_TOL, out=self._hi, casting="unsafe")
-        self._hi *= 1.0 - self._lo  # lb = ub (failed thruster, closed rate window): "lower"
+        """The exact optimum û for the bounds in the allocator's buffers and τ̂ = ``tn``,
+        from the solver's answer ``un`` (already clipped into the box)."""
+        self._un[:] = un
         self._tn[:] = tn
         self._eval()
-        self.polished += 1
-        u = self._u if self._violation[0] <= self.KKT_TOL else self.enumerate(tn)
-        u = np.minimum(np.maximum(u, lb), ub)
-        # where the solver was exact already (to rounding), its answer stands: runs that
-        # never needed the polish stay bit-identical to the solver's
-        return un if np.max(np.abs(u - un)) <= self.KEEP_TOL else u
+        if self._ok[0]:
+            return self._u.copy()
+        m = self._qp.m
+        return np.minimum(np.maximum(self.enumerate(tn), self._qp._lbx[:m]), self._qp._ubx[:m])
 
     def enumerate(self, tn: np.ndarray) -> np.ndarray:
         """The optimum by enumeration of every active set (slow; the fallback)."""

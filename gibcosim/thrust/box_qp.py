@@ -86,6 +86,28 @@ def active_set_point(Bn: np.ndarray) -> ca.Function:
     return ca.Function("alloc_active_set", [lo, hi, lb, ub, w, tn, inv_q], [u, violation])
 
 
+def polished_point(Bn: np.ndarray, active_tol: float, kkt_tol: float, keep_tol: float) -> ca.Function:
+    """``(un, lb, ub, w, tn, inv_q) -> (û, ok)``: a solver's answer ``un`` made exact.
+
+    The variables of ``un`` within ``active_tol`` of a bound form the active set (lower
+    first: with lb = ub the variable is fixed), :func:`active_set_point` solves it, the
+    point is clipped into the box (a no-op up to rounding). ``ok`` is 1 when the set's
+    violation is at most ``kkt_tol``; otherwise the set was wrong and û is not the
+    optimum. If the clipped point is within ``keep_tol`` of ``un`` everywhere, û is ``un``
+    itself (the solver was exact already, to rounding).
+    """
+    m = Bn.shape[1]
+    un, lb, ub, w = (ca.SX.sym(n, m) for n in ("un", "lb", "ub", "w"))
+    tn, inv_q = ca.SX.sym("tn", 3), ca.SX.sym("inv_q")
+    lo = un <= lb + active_tol
+    hi = (un >= ub - active_tol) * (1 - lo)
+    u, violation = active_set_point(Bn)(lo, hi, lb, ub, w, tn, inv_q)
+    u = ca.fmin(ca.fmax(u, lb), ub)
+    keep = ca.mmax(ca.fabs(u - un)) <= keep_tol
+    return ca.Function("alloc_polish", [un, lb, ub, w, tn, inv_q],
+                       [ca.if_else(keep, un, u), violation <= kkt_tol])
+
+
 def enumerated_qp(Bn: np.ndarray) -> ca.Function:
     """``(lb, ub, w, tn, inv_q) -> û``: the QP optimum over all 3^m active sets (MX).
 

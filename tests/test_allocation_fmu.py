@@ -130,9 +130,10 @@ def test_qp_law_matches_native_unit() -> None:
         unit.set(i_in, u)
         y_native = unit.get(i_out).copy()
         if unit._u_prev is not None:  # the native previous command, 0.1 s ago
-            d[:m], d[m + n:] = unit._u_prev, (0.1, 1.0)
+            d[:m], d[m + n:m + n + 2] = unit._u_prev, (0.1, 1.0)
         y_law = np.asarray(model.output_fn(u, d, p)).ravel()
-        u_law = np.asarray(model.step_fn(u, d, p, 0.1)).ravel()[:m]
+        d = np.asarray(model.step_fn(u, d, p, 0.1)).ravel()  # and its warm start, the active set
+        u_law = d[:m]
         worst = max(worst, float(np.max(np.abs(u_law - unit._u) / alloc.limits.c)))
         saturated_steps += int(y_native[outs.index("saturated")])
         np.testing.assert_array_less(np.abs(y_law - y_native) / scale, 1e-12)

@@ -289,7 +289,8 @@ def test_state_get_set_serialize_and_two_instances(pid_fmu: Path, tmp_path: Path
 
 
 @pytest.mark.parametrize(("scenario", "unit"), [("fnn_constant_disturbance_warm", "controller"),
-                                              ("fnn_thrust_failure", "thrusters")])
+                                              ("fnn_thrust_failure", "thrusters"),
+                                              ("pid_thrust_saturating", "allocation")])
 def test_serialized_state_resumes_bit_exactly(scenario: str, unit: str, tmp_path: Path,
                                               built_fmus: dict) -> None:
     """Serialize mid-run, run on, restore in a *second* instance: it continues identically."""

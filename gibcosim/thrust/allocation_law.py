@@ -32,7 +32,9 @@ same replay qrqp reports success on points that violate the box by up to 0.4.
 
 State ``d``: the previous extended command u_prev (N), the previous angles α_prev
 (rad), the length δ of the last sample interval (the native t − t_prev) and a flag that a
-previous command exists. FMU parameters: ``weight_<name>``, ``failed_<name>`` (1 when
+previous command exists; for the QP also the active set of the previous command (0 free, 1
+at lower, 2 at upper bound), the warm start: checked like the native polish, the full
+enumeration only when it fails. FMU parameters: ``weight_<name>``, ``failed_<name>`` (1 when
 listed in the unit's ``failed``), for the QP ``slack_weight``.
 """
 
@@ -44,9 +46,9 @@ import casadi as ca
 
 from gibcosim.errors import InvalidInputError
 from gibcosim.export.stepmap import StepMapModel, floor_mod
-from gibcosim.thrust.allocation import QPAllocator
+from gibcosim.thrust.allocation import ActiveSetPolisher, QPAllocator
 from gibcosim.thrust.allocation_unit import SATURATION_TOL, AllocationUnit
-from gibcosim.thrust.box_qp import enumerated_qp
+from gibcosim.thrust.box_qp import active_set_point, enumerated_qp
 from gibcosim.thrust.layout import Thruster
 
 #: Largest number of extended thrust variables the QP enumeration takes (3^8 = 6561 sets).
@@ -108,9 +110,12 @@ def allocation_model(unit: AllocationUnit, model_name: str, sample_period: float
         model.state(f"alpha_prev_{t.name}", "rad")
     model.state("delta_prev", "s")
     model.state("has_prev", "1")
+    n_set = m if is_qp else 0  # QP: the previous step's active set, the warm start
+    for k in range(n_set):
+        model.state(f"active_set[{k + 1}]", "1")
 
     u = ca.MX.sym("u", len(model.inputs))
-    d = ca.MX.sym("d", m + n + 2)
+    d = ca.MX.sym("d", m + n + 2 + n_set)
     p = ca.MX.sym("p", len(model.parameters))
     h = ca.MX.sym("h")
     names = [v.name for v in model.inputs]
@@ -123,10 +128,9 @@ def allocation_model(unit: AllocationUnit, model_name: str, sample_period: float
     B = ca.DM(alloc.B)
     if is_qp:
         lbx, ubx = _qp_box(unit, dead_col, u_prev, d[m + n], d[m + n + 1])
-        z = enumerated_qp(alloc._Bn)(lbx, ubx, w_col, tau / ca.DM(alloc.tau_ref), 1.0 / p[2 * n])
-        # the clip of the native unit (there against the solver's overshoot; here a no-op
-        # up to rounding, kept so both apply the same hard limits)
-        u_ext = ca.fmin(ca.fmax(z, lbx), ubx) * ca.DM(lim.c)
+        z, active_set = _qp_solution(alloc._Bn, d[m + n + 2:], lbx, ubx, w_col,
+                                     tau / ca.DM(alloc.tau_ref), 1.0 / p[2 * n])
+        u_ext = z * ca.DM(lim.c)
     else:
         winv = ca.vertcat(*[ca.if_else(dead_col[k], 0.0, float(lim.c[k]) ** 2 / w_col[k])
                             for k in range(m)])
@@ -157,12 +161,32 @@ def allocation_model(unit: AllocationUnit, model_name: str, sample_period: float
     values["slack_norm"] = norm
     values["saturated"] = ca.if_else(norm > SATURATION_TOL, 1.0, 0.0)
     y = ca.vertcat(*[values[v.name] for v in model.outputs])
-    d_next = ca.vertcat(u_ext, *alpha, h, 1.0)
-    d0 = ca.DM([0.0] * m + [float(t.direction) for t in thr] + [0.0, 0.0])
+    d_next = ca.vertcat(u_ext, *alpha, h, 1.0, *([active_set] if is_qp else []))
+    d0 = ca.DM([0.0] * m + [float(t.direction) for t in thr] + [0.0, 0.0] + [0.0] * n_set)
     model.define(output=ca.Function("allocation_law_output", [u, d, p], [y]),
                  step=ca.Function("allocation_law_step", [u, d, p, h], [d_next]),
                  start=ca.Function("allocation_law_start", [p], [ca.MX(d0)]))
     return model
+
+
+def _qp_solution(Bn, guess: ca.MX, lbx: ca.MX, ubx: ca.MX, w: ca.MX, tn: ca.MX,
+                 inv_q: ca.MX) -> tuple[ca.MX, ca.MX]:
+    """The exact QP optimum û and its active set (0 free, 1 lower, 2 upper).
+
+    Warm start: the active set ``guess`` (the previous step's) is solved and checked as
+    the native polish checks the solver's (:class:`~gibcosim.thrust.allocation.ActiveSetPolisher`);
+    only if it fails are all 3^m sets enumerated (a short-circuit branch: the generated C
+    skips the enumeration otherwise).
+    """
+    lo, hi = guess == 1, guess == 2
+    z_guess, violation = active_set_point(Bn)(lo, hi, lbx, ubx, w, tn, inv_q)
+    z = ca.if_else(violation <= ActiveSetPolisher.KKT_TOL, z_guess,
+                   enumerated_qp(Bn)(lbx, ubx, w, tn, inv_q), True)
+    # the clip of the native unit (a no-op up to rounding, kept so both apply the same
+    # hard limits)
+    z = ca.fmin(ca.fmax(z, lbx), ubx)
+    at_lb = z <= lbx
+    return z, at_lb + 2 * (z >= ubx) * (1 - at_lb)
 
 
 def _qp_box(unit: AllocationUnit, dead_col: list, u_prev: ca.MX, delta_prev: ca.MX,

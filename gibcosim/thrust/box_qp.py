@@ -44,7 +44,7 @@ def _first_free(free: ca.SX, j: int) -> ca.SX:
     return ca.vertcat(*[free[k] * (count[k] == j + 1) for k in range(free.shape[0])])
 
 
-def active_set_point(Bn: np.ndarray) -> ca.Function:
+def active_set_point(Bn: np.ndarray, form: str = "auto") -> ca.Function:
     """KKT point of one active-set assignment of the box-constrained allocation QP.
 
     ``(lo, hi, lb, ub, w, tn, inv_q) -> (û, violation)``: ``lo``/``hi`` are 0/1 masks of
@@ -54,7 +54,14 @@ def active_set_point(Bn: np.ndarray) -> ca.Function:
     of a bound one, the latter relative to 1 + the size of the terms the gradient is
     computed from (2w|û_k| + 2|B̂_k|ᵀ|λ|, so that its rounding is ~eps whatever λ is):
     zero at the optimum.
+
+    ``form``: ``"auto"`` picks the solve by the number of free variables (module
+    docstring); ``"range"`` (3 × 3) and ``"null"`` (|F| × |F|) compute only that one, for
+    callers that know |F| in advance (the enumeration): the same operations, so the same
+    bits as ``"auto"`` for the sets it would give them.
     """
+    if form not in ("auto", "range", "null"):
+        raise ValueError(f"form: expected 'auto', 'range' or 'null', found {form!r}")
     m = Bn.shape[1]
     lo, hi, lb, ub, w = (ca.SX.sym(n, m) for n in ("lo", "hi", "lb", "ub", "w"))
     tn, inv_q = ca.SX.sym("tn", 3), ca.SX.sym("inv_q")
@@ -62,20 +69,24 @@ def active_set_point(Bn: np.ndarray) -> ca.Function:
     fixed = lo * lb + hi * ub
     B = ca.DM(Bn)
     r = tn - B @ fixed
-    # range space: 3 × 3
-    winv = free / w
-    lam_range = ca.solve(B @ ca.diag(winv) @ B.T + inv_q * ca.DM.eye(3), r)
-    u_range = winv * (B.T @ lam_range) + fixed
-    # null space of the fixed variables: the first SMALL_FREE_SET free columns, the
-    # unused ones padded with identity rows
-    S = ca.horzcat(*[_first_free(free, j) for j in range(SMALL_FREE_SET)])
-    pad = ca.vertcat(*[ca.sum1(S[:, j]) == 0 for j in range(SMALL_FREE_SET)])
-    BS = B @ S
-    K = S.T @ ca.diag(w) @ S + (BS.T @ BS) / inv_q + ca.diag(pad)
-    u_null = S @ ca.solve(K, (BS.T @ r) / inv_q) + fixed
-    small = ca.sum1(free) <= SMALL_FREE_SET
-    u = ca.if_else(small, u_null, u_range)
-    lam = ca.if_else(small, (tn - B @ u) / inv_q, lam_range)
+    if form != "null":  # range space: 3 × 3
+        winv = free / w
+        lam_range = ca.solve(B @ ca.diag(winv) @ B.T + inv_q * ca.DM.eye(3), r)
+        u_range = winv * (B.T @ lam_range) + fixed
+    if form != "range":
+        # null space of the fixed variables: the first SMALL_FREE_SET free columns, the
+        # unused ones padded with identity rows
+        S = ca.horzcat(*[_first_free(free, j) for j in range(SMALL_FREE_SET)])
+        pad = ca.vertcat(*[ca.sum1(S[:, j]) == 0 for j in range(SMALL_FREE_SET)])
+        BS = B @ S
+        K = S.T @ ca.diag(w) @ S + (BS.T @ BS) / inv_q + ca.diag(pad)
+        u_null = S @ ca.solve(K, (BS.T @ r) / inv_q) + fixed
+        lam_null = (tn - B @ u_null) / inv_q
+    if form == "auto":
+        small = ca.sum1(free) <= SMALL_FREE_SET
+        u, lam = ca.if_else(small, u_null, u_range), ca.if_else(small, lam_null, lam_range)
+    else:
+        u, lam = (u_range, lam_range) if form == "range" else (u_null, lam_null)
     grad = 2 * w * u - 2 * B.T @ lam  # of ûᵀWû + q‖B̂û − τ̂‖²; zero on the free variables
     # the gradient is a difference of terms of this size; its rounding is ~eps times it
     size = 1 + 2 * w * ca.fabs(u) + 2 * ca.fabs(B).T @ ca.fabs(lam)
@@ -112,21 +123,31 @@ def enumerated_qp(Bn: np.ndarray) -> ca.Function:
     """``(lb, ub, w, tn, inv_q) -> û``: the QP optimum over all 3^m active sets (MX).
 
     The assignment of least violation wins (the first of equally good ones): the exact
-    optimum to rounding, no iteration count and no tolerance.
+    optimum to rounding, no iteration count and no tolerance. The sets with at most
+    :data:`SMALL_FREE_SET` free variables are scanned first with the small solve, then
+    the others with the 3 × 3 one (each set is solved once, by the solve ``"auto"``
+    would pick for it).
     """
     m = Bn.shape[1]
-    point = active_set_point(Bn)
+    sets = np.array(list(itertools.product((0, 1, 2), repeat=m)), dtype=float).T
+    small = np.sum(sets == 0, axis=0) <= SMALL_FREE_SET
+    args = [ca.MX.sym(k, m) for k in ("lb", "ub", "w")] + [ca.MX.sym("tn", 3), ca.MX.sym("inv_q")]
+    acc = ca.vertcat(ca.DM.zeros(m), ca.inf)
+    for form, group in (("null", sets[:, small]), ("range", sets[:, ~small])):
+        n = group.shape[1]
+        scan = _pick(Bn, form).mapaccum(f"alloc_enumerate_{form}", n, [0], [0])
+        acc = scan(acc, ca.DM(group == 1), ca.DM(group == 2), *[ca.repmat(x, 1, n) for x in args])[:, n - 1]
+    return ca.Function("alloc_qp_enumerated", args, [acc[:m]])
+
+
+def _pick(Bn: np.ndarray, form: str) -> ca.Function:
+    """``(best, lo, hi, lb, ub, w, tn, inv_q) -> best'``: keep the better of the point so
+    far (``best`` = [û; violation]) and the one of this active set."""
+    m = Bn.shape[1]
     best = ca.SX.sym("best", m + 1)
     lo, hi, lb, ub, w = (ca.SX.sym(n, m) for n in ("lo", "hi", "lb", "ub", "w"))
     tn, inv_q = ca.SX.sym("tn", 3), ca.SX.sym("inv_q")
-    u, v = point(lo, hi, lb, ub, w, tn, inv_q)
+    u, v = active_set_point(Bn, form)(lo, hi, lb, ub, w, tn, inv_q)
     better = v < best[m]  # strict: the first of equally good sets is kept
-    pick = ca.Function("alloc_pick", [best, lo, hi, lb, ub, w, tn, inv_q],
+    return ca.Function(f"alloc_pick_{form}", [best, lo, hi, lb, ub, w, tn, inv_q],
                        [ca.vertcat(ca.if_else(better, u, best[:m]), ca.if_else(better, v, best[m]))])
-    sets = np.array(list(itertools.product((0, 1, 2), repeat=m)), dtype=float).T
-    n = sets.shape[1]
-    scan = pick.mapaccum("alloc_enumerate", n, [0], [0])
-    args = [ca.MX.sym(k, m) for k in ("lb", "ub", "w")] + [ca.MX.sym("tn", 3), ca.MX.sym("inv_q")]
-    acc = scan(ca.vertcat(ca.DM.zeros(m), ca.inf), ca.DM(sets == 1), ca.DM(sets == 2),
-               *[ca.repmat(x, 1, n) for x in args])
-    return ca.Function("alloc_qp_enumerated", args, [acc[:m, n - 1]])

@@ -6,6 +6,9 @@ unattainable, and successive commands are rate limited (Δt = 0.1 s), as in a ru
 
 Reported, µs per call (best of ``--repeats`` runs of ``--calls`` calls):
 
+Rows: each QP plugin with the polish to the exact optimum (the default) and DAQP without
+it (``qp/daqp raw``, ``QPAllocator(exact=False)``), for the polish's cost in the same run.
+
 * ``raw solve`` -- the CasADi conic alone (``QPAllocator._eval`` on preallocated
   buffers, new demand each call, thrust limits only), per QP plugin,
 * ``solve_extended`` -- the allocator's hot path (bounds, solve, clipping),

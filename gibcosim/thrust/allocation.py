@@ -25,7 +25,10 @@ these normalised variables so every number the solver sees is O(1).
 
 The QP is a CasADi ``conic`` built once for the fixed sparsity; the constant H and A are
 embedded in a CasADi Function, so a step passes only the four bound vectors. DAQP is the
-default solver (measurements in ``docs/thrusters_allocation.md``).
+default solver (measurements in ``docs/thrusters_allocation.md``). For layouts without
+azimuths the solver's answer is then polished into the exact optimum, a continuous
+function of τ (:class:`ActiveSetPolisher`): solvers stop within their tolerances, and
+this QP's multipliers grow like q·‖s‖ beyond the thrusters' reach.
 """
 
 from __future__ import annotations

@@ -168,7 +168,7 @@ class AllocationUnit(NativeUnit):
         inputs = self.values[self._in_all]
         key = inputs.tobytes()
         # the master's t and our t + h may differ in the last bit: that is the same
-        # instant, and re-solving would move the command by the solver tolerance
+        # instant, and re-solving (rate window from t) could move the command by rounding
         if self._key is not None and key == self._key[1] and abs(t - self._key[0]) <= 1e-9 * (1.0 + abs(t)):
             return
         tau = inputs[:3]

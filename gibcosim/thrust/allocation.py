@@ -25,7 +25,10 @@ these normalised variables so every number the solver sees is O(1).
 
 The QP is a CasADi ``conic`` built once for the fixed sparsity; the constant H and A are
 embedded in a CasADi Function, so a step passes only the four bound vectors. DAQP is the
-default solver (measurements in ``docs/thrusters_allocation.md``).
+default solver (measurements in ``docs/thrusters_allocation.md``). For layouts without
+azimuths the solver's answer is then polished into the exact optimum, a continuous
+function of τ (:class:`ActiveSetPolisher`): solvers stop within their tolerances, and
+this QP's multipliers grow like q·‖s‖ beyond the thrusters' reach.
 """
 
 from __future__ import annotations
@@ -365,6 +368,10 @@ class QPAllocator(_ExtendedAllocator):
         Options for ``casadi.conic`` (replace :data:`SOLVER_OPTIONS` [solver]).
     polygon_sides : int, optional
         Sides of the azimuth thrust-disk polygon.
+    exact : bool, optional
+        Polish the solver's answer into the exact optimum (default; layouts without
+        azimuths, see :class:`ActiveSetPolisher`). False: the solver's answer as it is
+        (for comparisons).
 
     Raises
     ------
@@ -375,7 +382,7 @@ class QPAllocator(_ExtendedAllocator):
     def __init__(self, layout: ThrusterLayout, weights: Weights = None,
                  slack_weight: float = DEFAULT_SLACK_WEIGHT, solver: str = "daqp",
                  solver_options: Mapping[str, Any] | None = None,
-                 polygon_sides: int = DEFAULT_POLYGON_SIDES) -> None:
+                 polygon_sides: int = DEFAULT_POLYGON_SIDES, exact: bool = True) -> None:
         import casadi as ca  # here, not at module level: only the QP method needs CasADi
 
         super().__init__(layout, weights, polygon_sides)
@@ -426,6 +433,7 @@ class QPAllocator(_ExtendedAllocator):
         for i, arr in enumerate((self._lbx, self._ubx, self._lba, self._uba)):
             self._buffer.set_arg(i, memoryview(arr))
         self._buffer.set_res(0, memoryview(self._z))
+        self._polisher = ActiveSetPolisher(self) if exact and p == 0 else None
 
     @property
     def Q(self) -> np.ndarray:
@@ -499,6 +507,8 @@ class QPAllocator(_ExtendedAllocator):
             raise AllocationError(f"QP allocation ({self.solver}) returned non-finite values for tau = {tau.tolist()}")
         # a solver may overshoot a bound by its tolerance (~1e-8); the limits are hard
         un = np.minimum(np.maximum(un, self._lbx[:m]), self._ubx[:m])
+        if self._polisher is not None:
+            un = self._polisher.polish(un, tn)
         for i, k in self._az:
             t = self.layout.thrusters[i]
             mag = math.hypot(un[k], un[k + 1])
@@ -529,6 +539,72 @@ class QPAllocator(_ExtendedAllocator):
         tau = np.asarray(tau, dtype=float)
         u = self.solve_extended(tau, failed_mask(self.layout, failed), u_prev, dt)
         return self._result(u, tau, alpha_prev)
+
+
+class ActiveSetPolisher:
+    """Makes a box-only QP allocation exact: the solver's active set, solved exactly.
+
+    A QP solver stops within its tolerances, and with the large slack weight its
+    multipliers grow like q·‖slack‖ when τ is beyond reach, so DAQP's point is off by up
+    to ~1e-6 there and jumps by that much when τ changes in its last bit. The polish takes
+    the variables the solver put at (within :data:`ACTIVE_TOL` of) a bound, solves that
+    active set exactly (:func:`gibcosim.thrust.box_qp.polished_point` around
+    :func:`~gibcosim.thrust.box_qp.active_set_point`, the solve the exported FMU uses)
+    and checks primal and dual feasibility to :data:`KKT_TOL`; if the check fails, the
+    optimum comes from the enumeration of all 3^m active sets
+    (:func:`gibcosim.thrust.box_qp.enumerated_qp`, the exported FMU's law).
+    """
+
+    #: Distance to a bound (normalised thrust) within which the solver's variable counts as
+    #: at the bound; the KKT check catches a wrong guess.
+    ACTIVE_TOL = 1e-5
+    #: Largest primal and relative dual infeasibility of an accepted active set.
+    KKT_TOL = 1e-12
+    #: Largest difference (normalised thrust) of the solver's point from the exact one
+    #: for which the solver's point is kept (rounding: measured ≤ 4.4e-16 where the
+    #: demand is attainable).
+    KEEP_TOL = 1e-14
+
+    def __init__(self, qp: QPAllocator) -> None:
+        from gibcosim.thrust.box_qp import polished_point
+
+        m = qp.m
+        self._qp = qp
+        self._un, self._tn = np.zeros(m), np.zeros(3)
+        self._inv_q = np.array([1.0 / qp.slack_weight])
+        self._u, self._ok = np.zeros(m), np.zeros(1)
+        self._fun = polished_point(qp._Bn, self.ACTIVE_TOL, self.KKT_TOL, self.KEEP_TOL)
+        # zero copy, as for the solver: these arrays are only ever modified in place
+        self._buffer, self._eval = self._fun.buffer()
+        args = (self._un, qp._lbx[:m], qp._ubx[:m], qp._w_cols, self._tn, self._inv_q)
+        for i, arr in enumerate(args):
+            self._buffer.set_arg(i, memoryview(arr))
+        self._buffer.set_res(0, memoryview(self._u))
+        self._buffer.set_res(1, memoryview(self._ok))
+        self._enumerated: Any = None
+        #: steps sent to the enumeration (a diagnostic: the solver's active set was wrong)
+        self.enumerated = 0
+
+    def polish(self, un: np.ndarray, tn: np.ndarray) -> np.ndarray:
+        """The exact optimum û for the bounds in the allocator's buffers and τ̂ = ``tn``,
+        from the solver's answer ``un`` (already clipped into the box)."""
+        self._un[:] = un
+        self._tn[:] = tn
+        self._eval()
+        if self._ok[0]:
+            return self._u.copy()
+        m = self._qp.m
+        return np.minimum(np.maximum(self.enumerate(tn), self._qp._lbx[:m]), self._qp._ubx[:m])
+
+    def enumerate(self, tn: np.ndarray) -> np.ndarray:
+        """The optimum by enumeration of every active set (slow; the fallback)."""
+        from gibcosim.thrust.box_qp import enumerated_qp
+
+        if self._enumerated is None:
+            self._enumerated = enumerated_qp(self._qp._Bn)
+        qp, m = self._qp, self._qp.m
+        self.enumerated += 1
+        return np.asarray(self._enumerated(qp._lbx[:m], qp._ubx[:m], qp._w_cols, tn, self._inv_q[0])).ravel()
 
 
 def available_qp_solvers(

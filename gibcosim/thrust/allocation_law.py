@@ -14,20 +14,17 @@ method and ``polygon_sides``.
 ``method: qp`` exports for layouts without azimuth thrusters (all thrust scenarios):
 the QP of :class:`~gibcosim.thrust.allocation.QPAllocator` (same weights, slack penalty,
 box with failures and the rate window clipped into the thrust limits, first command not
-rate limited) solved *exactly by enumeration of the active set*: with σ eliminated, for
-each of the 3^m assignments of the m thrust variables to {free, at lower, at upper} the
-KKT system reduces to one 3 × 3 solve,
-
-    û_F = W_F⁻¹ B̂_Fᵀ (B̂_F W_F⁻¹ B̂_Fᵀ + I/q)⁻¹ (τ̂ − B̂_A û_A),
-
+rate limited) solved *exactly by enumeration of the active set*
+(:func:`gibcosim.thrust.box_qp.enumerated_qp`): for each of the 3^m assignments of the m
+thrust variables to {free, at lower, at upper} the KKT system is one small linear solve,
 and the optimum is the assignment whose point is primal feasible on the free and dual
 feasible on the bound variables (the QP is strictly convex: that point is unique); the
 map takes the assignment of least KKT violation (a ``mapaccum`` over the 3^m sets, so
-the C loops). No iteration count, no tolerance of its own: the result is the exact
-optimum to rounding. The native DAQP stops at its tolerances instead, so the two differ
-by DAQP's accuracy (measured ≤ 5.8e-9 of the normalised thrust over the native
-``pid_thrust_saturating`` run replayed open loop). Layouts with azimuths (polygon rows)
-or more than :data:`MAX_ENUMERATED` extended variables are refused.
+the C loops). No iteration count, no tolerance of its own: the exact optimum to
+rounding. The native unit polishes its solver's answer with the same per-set solve
+(:func:`gibcosim.thrust.box_qp.active_set_point`), so both give the exact optimum.
+Layouts with azimuths (polygon rows) or more than :data:`MAX_ENUMERATED` extended
+variables are refused.
 
 Why not a CasADi conic plugin: of those that generate C here, only ``qrqp`` needs no
 library outside the FMU (the generated daqp code includes ``<daqp/api.h>``), and on the
@@ -35,22 +32,23 @@ same replay qrqp reports success on points that violate the box by up to 0.4.
 
 State ``d``: the previous extended command u_prev (N), the previous angles α_prev
 (rad), the length δ of the last sample interval (the native t − t_prev) and a flag that a
-previous command exists. FMU parameters: ``weight_<name>``, ``failed_<name>`` (1 when
+previous command exists; for the QP also the active set of the previous command (0 free, 1
+at lower, 2 at upper bound), the warm start: checked like the native polish, the full
+enumeration only when it fails. FMU parameters: ``weight_<name>``, ``failed_<name>`` (1 when
 listed in the unit's ``failed``), for the QP ``slack_weight``.
 """
 
 from __future__ import annotations
 
-import itertools
 import math
 
 import casadi as ca
-import numpy as np
 
 from gibcosim.errors import InvalidInputError
 from gibcosim.export.stepmap import StepMapModel, floor_mod
-from gibcosim.thrust.allocation import QPAllocator
+from gibcosim.thrust.allocation import ActiveSetPolisher, QPAllocator
 from gibcosim.thrust.allocation_unit import SATURATION_TOL, AllocationUnit
+from gibcosim.thrust.box_qp import active_set_point, enumerated_qp
 from gibcosim.thrust.layout import Thruster
 
 #: Largest number of extended thrust variables the QP enumeration takes (3^8 = 6561 sets).
@@ -65,51 +63,6 @@ def azimuth_angle(t: Thruster, fx: ca.MX, fy: ca.MX) -> ca.MX:
     centre = 0.5 * (t.angle_min + t.angle_max)
     a = centre + floor_mod(a - centre + math.pi, 2.0 * math.pi) - math.pi
     return ca.fmin(ca.fmax(a, t.angle_min), t.angle_max)
-
-
-def active_set_point(Bn: np.ndarray) -> ca.Function:
-    """KKT point of one active-set assignment of the box-constrained allocation QP.
-
-    ``(lo, hi, lb, ub, w, tn, inv_q) -> (û, violation)``: ``lo``/``hi`` are 0/1 masks of
-    the variables held at their lower/upper bound (the others are free), ``w`` the weights
-    on û, ``tn`` = τ̂ the normalised demand, ``inv_q`` = 1/q. The violation is the largest
-    primal infeasibility of a free variable or dual infeasibility (wrong-signed gradient)
-    of a bound one: zero at the optimum.
-    """
-    m = Bn.shape[1]
-    lo, hi, lb, ub, w = (ca.SX.sym(n, m) for n in ("lo", "hi", "lb", "ub", "w"))
-    tn, inv_q = ca.SX.sym("tn", 3), ca.SX.sym("inv_q")
-    free = 1 - lo - hi
-    fixed = lo * lb + hi * ub
-    B = ca.DM(Bn)
-    winv = free / w
-    lam = ca.solve(B @ ca.diag(winv) @ B.T + inv_q * ca.DM.eye(3), tn - B @ fixed)
-    Btlam = B.T @ lam
-    u = winv * Btlam + fixed
-    grad = 2 * w * u - 2 * Btlam  # of ûᵀWû + q‖B̂û − τ̂‖²; zero on the free variables
-    violation = ca.mmax(ca.vertcat(free * ca.fmax(lb - u, 0), free * ca.fmax(u - ub, 0),
-                                   lo * ca.fmax(-grad, 0), hi * ca.fmax(grad, 0)))
-    return ca.Function("alloc_active_set", [lo, hi, lb, ub, w, tn, inv_q], [u, violation])
-
-
-def enumerated_qp(Bn: np.ndarray) -> ca.Function:
-    """``(lb, ub, w, tn, inv_q) -> û``: the QP optimum over all 3^m active sets (MX)."""
-    m = Bn.shape[1]
-    point = active_set_point(Bn)
-    best = ca.SX.sym("best", m + 1)
-    lo, hi, lb, ub, w = (ca.SX.sym(n, m) for n in ("lo", "hi", "lb", "ub", "w"))
-    tn, inv_q = ca.SX.sym("tn", 3), ca.SX.sym("inv_q")
-    u, v = point(lo, hi, lb, ub, w, tn, inv_q)
-    better = v < best[m]  # strict: the first of equally good sets is kept
-    pick = ca.Function("alloc_pick", [best, lo, hi, lb, ub, w, tn, inv_q],
-                       [ca.vertcat(ca.if_else(better, u, best[:m]), ca.if_else(better, v, best[m]))])
-    sets = np.array(list(itertools.product((0, 1, 2), repeat=m)), dtype=float).T
-    n = sets.shape[1]
-    scan = pick.mapaccum("alloc_enumerate", n, [0], [0])
-    args = [ca.MX.sym(k, m) for k in ("lb", "ub", "w")] + [ca.MX.sym("tn", 3), ca.MX.sym("inv_q")]
-    acc = scan(ca.vertcat(ca.DM.zeros(m), ca.inf), ca.DM(sets == 1), ca.DM(sets == 2),
-               *[ca.repmat(x, 1, n) for x in args])
-    return ca.Function("alloc_qp_enumerated", args, [acc[:m, n - 1]])
 
 
 def allocation_model(unit: AllocationUnit, model_name: str, sample_period: float) -> StepMapModel:
@@ -157,9 +110,12 @@ def allocation_model(unit: AllocationUnit, model_name: str, sample_period: float
         model.state(f"alpha_prev_{t.name}", "rad")
     model.state("delta_prev", "s")
     model.state("has_prev", "1")
+    n_set = m if is_qp else 0  # QP: the previous step's active set, the warm start
+    for k in range(n_set):
+        model.state(f"active_set[{k + 1}]", "1")
 
     u = ca.MX.sym("u", len(model.inputs))
-    d = ca.MX.sym("d", m + n + 2)
+    d = ca.MX.sym("d", m + n + 2 + n_set)
     p = ca.MX.sym("p", len(model.parameters))
     h = ca.MX.sym("h")
     names = [v.name for v in model.inputs]
@@ -172,10 +128,9 @@ def allocation_model(unit: AllocationUnit, model_name: str, sample_period: float
     B = ca.DM(alloc.B)
     if is_qp:
         lbx, ubx = _qp_box(unit, dead_col, u_prev, d[m + n], d[m + n + 1])
-        z = enumerated_qp(alloc._Bn)(lbx, ubx, w_col, tau / ca.DM(alloc.tau_ref), 1.0 / p[2 * n])
-        # the clip of the native unit (there against the solver's overshoot; here a no-op
-        # up to rounding, kept so both apply the same hard limits)
-        u_ext = ca.fmin(ca.fmax(z, lbx), ubx) * ca.DM(lim.c)
+        z, active_set = _qp_solution(alloc._Bn, d[m + n + 2:], lbx, ubx, w_col,
+                                     tau / ca.DM(alloc.tau_ref), 1.0 / p[2 * n])
+        u_ext = z * ca.DM(lim.c)
     else:
         winv = ca.vertcat(*[ca.if_else(dead_col[k], 0.0, float(lim.c[k]) ** 2 / w_col[k])
                             for k in range(m)])
@@ -206,12 +161,32 @@ def allocation_model(unit: AllocationUnit, model_name: str, sample_period: float
     values["slack_norm"] = norm
     values["saturated"] = ca.if_else(norm > SATURATION_TOL, 1.0, 0.0)
     y = ca.vertcat(*[values[v.name] for v in model.outputs])
-    d_next = ca.vertcat(u_ext, *alpha, h, 1.0)
-    d0 = ca.DM([0.0] * m + [float(t.direction) for t in thr] + [0.0, 0.0])
+    d_next = ca.vertcat(u_ext, *alpha, h, 1.0, *([active_set] if is_qp else []))
+    d0 = ca.DM([0.0] * m + [float(t.direction) for t in thr] + [0.0, 0.0] + [0.0] * n_set)
     model.define(output=ca.Function("allocation_law_output", [u, d, p], [y]),
                  step=ca.Function("allocation_law_step", [u, d, p, h], [d_next]),
                  start=ca.Function("allocation_law_start", [p], [ca.MX(d0)]))
     return model
+
+
+def _qp_solution(Bn, guess: ca.MX, lbx: ca.MX, ubx: ca.MX, w: ca.MX, tn: ca.MX,
+                 inv_q: ca.MX) -> tuple[ca.MX, ca.MX]:
+    """The exact QP optimum û and its active set (0 free, 1 lower, 2 upper).
+
+    Warm start: the active set ``guess`` (the previous step's) is solved and checked as
+    the native polish checks the solver's (:class:`~gibcosim.thrust.allocation.ActiveSetPolisher`);
+    only if it fails are all 3^m sets enumerated (a short-circuit branch: the generated C
+    skips the enumeration otherwise).
+    """
+    lo, hi = guess == 1, guess == 2
+    z_guess, violation = active_set_point(Bn)(lo, hi, lbx, ubx, w, tn, inv_q)
+    z = ca.if_else(violation <= ActiveSetPolisher.KKT_TOL, z_guess,
+                   enumerated_qp(Bn)(lbx, ubx, w, tn, inv_q), True)
+    # the clip of the native unit (a no-op up to rounding, kept so both apply the same
+    # hard limits)
+    z = ca.fmin(ca.fmax(z, lbx), ubx)
+    at_lb = z <= lbx
+    return z, at_lb + 2 * (z >= ubx) * (1 - at_lb)
 
 
 def _qp_box(unit: AllocationUnit, dead_col: list, u_prev: ca.MX, delta_prev: ca.MX,

@@ -283,9 +283,9 @@ class BacksteppingController(NativeUnit):
         self._o0 = self.index[FORCES[0][0]]
         self._o1 = self.index[NORMS[0][0]]
         self._n0 = self._o1
-        self._out = np.empty(self._o1 - self._o0)
-        self._Z = np.empty(9)
-        self._z2 = np.empty(3)
+        self._out = np.zeros(self._o1 - self._o0)
+        self._Z = np.zeros(9)
+        self._z2 = np.zeros(3)
         self._zero3 = np.zeros(3)
 
     # ---- the law -----------------------------------------------------------------

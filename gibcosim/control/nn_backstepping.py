@@ -89,10 +89,10 @@ class RbfApproximator(Approximator):
         self._n = np.zeros(3)
         self._key: list[float] | None = None
         self._coef_h: float | None = None
-        self._d = np.empty((3, 1))
-        self._g = np.empty(3)
-        self._gz = np.empty((3, 1))
-        self._work = np.empty_like(self.theta)
+        self._d = np.zeros((3, 1))
+        self._g = np.zeros(3)
+        self._gz = np.zeros((3, 1))
+        self._work = np.zeros_like(self.theta)
 
     def _basis(self, Z: np.ndarray) -> None:
         key = Z.tolist()

@@ -83,10 +83,10 @@ class GaussianGrid:
         # square, scale, exp -- five small ufunc calls for all axes together.
         self._flat_centres = np.concatenate(self.axes)
         self._axis_of = np.repeat(np.arange(self.m), self.nodes)
-        self._xbar = np.empty(self.m)
-        self._f = np.empty(self._flat_centres.size)
+        self._xbar = np.zeros(self.m)
+        self._f = np.zeros(self._flat_centres.size)
         self._neg_inv_2h2 = -1.0 / (2.0 * self.width * self.width)
-        self.phi = np.empty(self.size)
+        self.phi = np.zeros(self.size)
         self._plan = self._kron_plan()
 
     def _kron_plan(self) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
@@ -99,7 +99,7 @@ class GaussianGrid:
         """
         starts = np.concatenate(([0], np.cumsum(self.nodes)))
         factors = [self._f[starts[k]:starts[k + 1]] for k in range(self.m)]
-        bufs = (np.empty(self.size), np.empty(self.size))
+        bufs = (np.zeros(self.size), np.zeros(self.size))
         plan = []
         length = self.nodes[-1]
         prev = factors[-1]

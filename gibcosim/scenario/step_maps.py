@@ -10,10 +10,20 @@ like the unit classes of :mod:`gibcosim.scenario.registry`.
 
 from __future__ import annotations
 
+import dataclasses
+import enum
+import hashlib
 import importlib
+import os
 import re
+import struct
+import types
 from collections.abc import Callable
+from functools import lru_cache
 from pathlib import Path
+from typing import Any
+
+import numpy as np
 
 from gibcosim.cosim.unit import Unit
 from gibcosim.errors import InvalidInputError
@@ -89,7 +99,117 @@ def export_unit(unit: Unit, sample_period: float, out_path: Path | str) -> Path:
 
 
 def compiled_fmu(unit: Unit, sample_period: float, cache_dir: Path | str | None = None) -> Path:
-    """The FMU of ``unit``, built once into ``cache_dir`` (default :data:`DEFAULT_CACHE`)."""
-    model = step_map_model(unit, sample_period, "compiled_unit")
-    return cached_export(model, cache_dir if cache_dir is not None else DEFAULT_CACHE,
-                         type(unit).__name__)
+    """The FMU of ``unit``, built once into ``cache_dir`` (default :data:`DEFAULT_CACHE`).
+
+    Two keys: :func:`cached_export` names the FMU by the content of the model (its
+    serialized CasADi maps, variables, sources), which is exact but needs the model built
+    (~0.2 s for the NN law). Before that, a fingerprint of the configured unit (every
+    attribute, recursively; the package's sources; the sample period; the CasADi version)
+    is looked up in ``index/``: a hit returns the FMU without building anything. A unit
+    holding something the fingerprint cannot read takes the exact path every time.
+    """
+    cache = Path(cache_dir) if cache_dir is not None else DEFAULT_CACHE
+    key = configuration_key(unit, sample_period)
+    index = cache / "index" / f"{key}.txt" if key is not None else None
+    if index is not None:
+        try:
+            known = cache / index.read_text(encoding="ascii").strip()
+        except (OSError, UnicodeDecodeError):
+            known = None
+        if known is not None and known.suffix == ".fmu" and known.parent == cache and known.is_file():
+            os.utime(known)  # most recently used, as cached_export does
+            return known
+    path = cached_export(step_map_model(unit, sample_period, "compiled_unit"), cache, type(unit).__name__)
+    if index is not None:
+        index.parent.mkdir(parents=True, exist_ok=True)
+        tmp = index.with_name(f"{index.name}.{os.getpid()}.tmp")
+        tmp.write_text(path.name + "\n", encoding="ascii")
+        os.replace(tmp, index)  # atomic: a concurrent reader sees the old entry or the new one
+    return path
+
+
+class _Unreadable(Exception):
+    """The fingerprint met a value it cannot reduce to bytes."""
+
+
+@lru_cache(maxsize=1)
+def _package_sources_digest() -> str:
+    """sha256 over every source file of the gibcosim package (a changed law or exporter
+    invalidates every index entry; computed once per process)."""
+    root = Path(__file__).resolve().parents[1]
+    h = hashlib.sha256()
+    for path in sorted(root.rglob("*")):
+        if path.suffix in (".py", ".c", ".h", ".yaml") and "__pycache__" not in path.parts:
+            h.update(path.relative_to(root).as_posix().encode() + b"\0" + path.read_bytes() + b"\0")
+    return h.hexdigest()
+
+
+def _feed(h: Any, value: Any, seen: set[int], depth: int = 0) -> None:
+    """Feed a canonical byte form of ``value`` into the hash ``h`` (raise _Unreadable)."""
+    if depth > 50:
+        raise _Unreadable("nested too deep")
+    if isinstance(value, (types.FunctionType, types.MethodType, types.BuiltinFunctionType, type)):
+        raise _Unreadable(f"function or class {value!r}")  # code, not data: its identity is not its behaviour
+    if value is None or isinstance(value, (bool, int, str, bytes)):
+        h.update(f"{type(value).__name__}:{value!r};".encode())
+    elif isinstance(value, float):
+        h.update(b"f:" + struct.pack("<d", value))
+    elif isinstance(value, enum.Enum):
+        h.update(f"enum:{type(value).__qualname__}.{value.name};".encode())
+    elif isinstance(value, np.ndarray):
+        if value.dtype.hasobject:
+            raise _Unreadable("object array")
+        h.update(f"nd:{value.dtype.str}:{value.shape};".encode())
+        h.update(np.ascontiguousarray(value).tobytes())
+    elif isinstance(value, np.generic):
+        _feed(h, value.item(), seen, depth + 1)
+    elif isinstance(value, Path):
+        h.update(f"path:{value};".encode())
+    elif isinstance(value, (list, tuple)):
+        h.update(f"{type(value).__name__}[{len(value)}];".encode())
+        for item in value:
+            _feed(h, item, seen, depth + 1)
+    elif isinstance(value, (dict, type(os.environ))) or hasattr(value, "items") and hasattr(value, "keys"):
+        items = list(value.items())
+        h.update(f"map[{len(items)}];".encode())
+        for k, v in sorted(items, key=lambda kv: repr(kv[0])):
+            _feed(h, k, seen, depth + 1)
+            _feed(h, v, seen, depth + 1)
+    elif isinstance(value, (set, frozenset)):
+        _feed(h, sorted(value, key=repr), seen, depth + 1)
+    elif dataclasses.is_dataclass(value) or hasattr(value, "__dict__") or hasattr(value, "__slots__"):
+        if id(value) in seen:
+            h.update(b"cycle;")
+            return
+        seen.add(id(value))
+        cls = type(value)
+        if cls.__module__.split(".")[0] not in ("gibcosim", "builtins"):
+            raise _Unreadable(f"object of {cls.__module__}.{cls.__qualname__}")
+        h.update(f"obj:{cls.__module__}.{cls.__qualname__};".encode())
+        fields = dict(getattr(value, "__dict__", {}))
+        for name in getattr(cls, "__slots__", ()):
+            if hasattr(value, name):
+                fields[name] = getattr(value, name)
+        _feed(h, fields, seen, depth + 1)
+    else:
+        raise _Unreadable(f"value of type {type(value).__qualname__}")
+
+
+def configuration_key(unit: Unit, sample_period: float) -> str | None:
+    """A fingerprint of a configured native unit for the compiled-unit index, or None.
+
+    The unit's whole attribute tree (numbers bit for bit, arrays by their bytes; objects of
+    gibcosim's own classes recursively), its class, the sample period, the CasADi version
+    and a digest of the package's sources. None when an attribute holds something else
+    (a foreign object, a function): then only the exact, model-content key is used.
+    """
+    import casadi as ca  # the exporter's version is part of what the FMU is
+
+    h = hashlib.sha256()
+    h.update(f"{ca.__version__}|{_package_sources_digest()}|".encode())
+    h.update(struct.pack("<d", float(sample_period)))
+    try:
+        _feed(h, unit, set())
+    except _Unreadable:
+        return None
+    return h.hexdigest()[:32]

@@ -14,6 +14,7 @@ import dataclasses
 import enum
 import hashlib
 import importlib
+import importlib.resources
 import os
 import re
 import struct
@@ -136,7 +137,7 @@ class _Unreadable(Exception):
 def _package_sources_digest() -> str:
     """sha256 over every source file of the gibcosim package (a changed law or exporter
     invalidates every index entry; computed once per process)."""
-    root = Path(__file__).resolve().parents[1]
+    root = Path(str(importlib.resources.files("gibcosim")))  # the installed package, not a checkout
     h = hashlib.sha256()
     for path in sorted(root.rglob("*")):
         if path.suffix in (".py", ".c", ".h", ".yaml") and "__pycache__" not in path.parts:

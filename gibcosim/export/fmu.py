@@ -369,6 +369,12 @@ def _c_files(model: Model | StepMapModel) -> list[str]:
             *sorted(n for n in _extra_sources(model) if n.endswith(".c"))]
 
 
+def _update_options(model: Model | StepMapModel) -> dict[str, int]:
+    """The wrapper's switches for a hand-written update (see StepMapModel)."""
+    return {"GC_UPDATE_NEEDS_Y": int(getattr(model, "update_needs_output", False)),
+            "GC_UPDATE_IN_PLACE": int(getattr(model, "update_in_place", False))}
+
+
 def _work_sizes(functions: list[ca.Function]) -> dict[str, int]:
     return {
         "ARG": max(f.sz_arg() for f in functions),
@@ -391,6 +397,7 @@ def _guid(model: Model, params: list[_Param], functions: dict[str, ca.Function],
     h.update(f"ME {layout.has_me} {layout.state_vr} {layout.hidden_names}\n".encode())
     if getattr(model, "update_symbol", None):  # (absent: the GUIDs stay as before)
         h.update(f"update {model.update_symbol}\n".encode())
+        h.update(f"options {_update_options(model)}\n".encode())
     for name, text in sorted(_extra_sources(model).items()):
         h.update(f"{name}\n{text}\n".encode())
     for key in sorted(functions):
@@ -441,6 +448,7 @@ def _config_header(model: Model, params: list[_Param], guid: str,
         f"#define GC_F_RK4 {n}_rk4",
         f"#define GC_F_RHS {n}_rhs",
         f"#define GC_F_UPDATE {update}",
+        *(f"#define {k} {v}" for k, v in _update_options(model).items()),
         *([] if update == f"{n}_update" else [
             "/* the discrete update is hand-written C (extra source), not generated */",
             f"int {update}(const double **arg, double **res, long long int *iw, double *w, "

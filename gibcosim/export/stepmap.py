@@ -112,6 +112,18 @@ class StepMapModel:
     #: e.g. to write a large next state in place rather than through a CasADi work
     #: vector. ``step`` stays the definition (tests, dependencies).
     update_symbol: str | None = None
+    #: With :attr:`update_symbol`: the update also receives ``y = out(u_k, d_k, p)``, the
+    #: outputs before this update (the wrapper's cached ones, or freshly evaluated), as a
+    #: 7th argument ``(x, d, u, p, xi, delta, y)``; the :attr:`extra_maps` then take it too,
+    #: ``(u, d, p, h, y)``. Lets an update reuse what the output pass computed.
+    update_needs_output: bool = False
+    #: With :attr:`update_symbol`: the update writes the state in place (``res[0]`` is the
+    #: current ``d``, also ``arg[1]``). Contract: on failure it returns non-zero and leaves
+    #: ``d`` unchanged (compute into temporaries, check them finite, then commit), and on
+    #: success every state element is finite -- the wrapper then neither keeps spare
+    #: copies of ``d`` nor checks all of it after the step (a ``doStep`` spanning several
+    #: grid updates still snapshots ``d`` first, to keep the state before the call).
+    update_in_place: bool = False
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not NAME_PATTERN.match(self.name) \
@@ -219,6 +231,7 @@ class StepMapModel:
         if nd == 0:
             raise ModelDefinitionError(
                 f"model '{self.name}': a step map needs at least one state element")
+        update_in = [nu, nd, n_p, 1] + ([ny] if self.update_needs_output else [])
         for cname, fn in self.extra_maps.items():
             if not isinstance(cname, str) or not NAME_PATTERN.match(cname) \
                     or cname in _C_KEYWORDS:
@@ -228,7 +241,7 @@ class StepMapModel:
                 raise ModelDefinitionError(
                     f"model '{self.name}': extra map '{cname}' must be a casadi.Function "
                     "with one output")
-            self._check_fn(fn, f"extra map '{cname}'", [nu, nd, n_p, 1],
+            self._check_fn(fn, f"extra map '{cname}'", update_in,
                            [fn.size1_out(0) * fn.size2_out(0)])
         generated = {f"{self.name}_{role}" for role in ("init", "out", "update")}
         if self.update_symbol is not None and (
@@ -239,6 +252,10 @@ class StepMapModel:
                 f"model '{self.name}': update_symbol {self.update_symbol!r} needs to be a C "
                 "identifier defined in one of extra_sources (.c), not a generated function's "
                 f"name ({', '.join(sorted(generated | set(self.extra_maps)))})")
+        if (self.update_needs_output or self.update_in_place) and self.update_symbol is None:
+            raise ModelDefinitionError(
+                f"model '{self.name}': update_needs_output and update_in_place are options "
+                "of a hand-written update; set update_symbol too")
 
     def functions(self, builtin: list[ca.SX]) -> dict[str, ca.Function]:
         """The wrapper's functions ``init, out, update`` around the step map.
@@ -274,8 +291,11 @@ class StepMapModel:
             "update": ca.Function(f"{n}_update", update_args, [self.step_fn(u, d, p, delta)],
                                   update_names, ["d_next"]),
         }
+        if self.update_needs_output:  # the hand-written update's 7th argument
+            y = ca.MX.sym("y", len(self.outputs))
+            update_args, update_names = update_args + [y], update_names + ["y"]
         for cname, fn in self.extra_maps.items():
-            functions[cname] = ca.Function(cname, update_args, [fn(u, d, p, delta)],
+            functions[cname] = ca.Function(cname, update_args, [fn(u, d, p, delta, *update_args[6:])],
                                            update_names, ["r"])
         return functions
 
@@ -371,7 +391,8 @@ def cached_export(model: StepMapModel, cache_dir: Path | str, prefix: str) -> Pa
     for src in (Path(fmu_module.__file__), fmu_module.WRAPPER_SOURCE, Path(__file__)):
         h.update(src.read_bytes())
     h.update(f"{ca.__version__} {model.sample_period!r} {model.description} "
-             f"{model.extra_cflags} {model.update_symbol}\n".encode())
+             f"{model.extra_cflags} {model.update_symbol} {model.update_needs_output} "
+             f"{model.update_in_place}\n".encode())
     for name in sorted(model.extra_sources):
         h.update(f"{name}\n{model.extra_sources[name]}\n".encode())
     for v in model.fmi_variables() + model.discrete_states:

@@ -151,30 +151,267 @@ const casadi_int *gibcosim_kron_step_sparsity_out(casadi_int i) {
     return i == 0 ? kk_sp_theta : i == 1 ? kk_sp_nb : 0;
 }
 
+
+#ifdef KK_R
+/* ---------------------------------------------------------------- low-rank-buffered form
+ *
+ * The update theta_i <- a_i theta_i + b_i S_i is rank 1 in the KK_LP x KK_LQ reshape, so
+ * the state keeps each block as
+ *
+ *   theta_i = s_i (B_i + E_i),   E_i = sum_{r < n_i} c_ir P_ir (x) Q_ir,
+ *
+ * a dense base B_i, a scale s_i and up to KK_R buffered factor pairs (the P, Q of past
+ * steps). Then a step reads B once (the output, B_i . S_i) and touches O(KK_R) small
+ * entries; every KK_R steps the buffer is folded into B in one pass (a rank-KK_R update,
+ * compute-bound, from L2 once). The norms come from scalars kept with the buffer:
+ *
+ *   ||theta_i||^2 = s_i^2 (bb_i + 2 be_i + ee_i),  bb = ||B||^2, be = B . E, ee = ||E||^2,
+ *
+ * bb computed by the fold, be and ee updated per appended pair from B . S_k and E . S_k.
+ * B . S_k is not recomputed: the step's output nn_i = theta_i . S_i(k) (the wrapper
+ * hands the update the outputs of the same step) gives B . S_k = nn_i / s_i - E . S_k.
+ *
+ * State layout D (KK_LR_ND doubles): B (KK_NB*KK_L, row-major per block), norms, s, n,
+ * bb, be, ee (KK_NB each), c (KK_NB*KK_R), buffered P (KK_NB*KK_R*KK_LP), buffered Q
+ * (KK_NB*KK_R*KK_LQ). gibcosim.control.laws.nn.lowrank_layout mirrors it.
+ *
+ *   gibcosim_lr_out  (P, Q, D)             -> nn     nn_i = theta_i . S_i
+ *   gibcosim_lr_step (P, Q, D, dd, gz, nn) -> D_next theta_next_i = dd_i theta_i + gz_i S_i
+ *       (nn: the output of the same P, Q and D)
+ *
+ * The update checks before it writes: the new scalars, the new norm (finite norm =>
+ * every weight finite) and the factors (via ||S_k||^2) are computed into temporaries
+ * first; on a non-finite value it returns 1 with D unchanged. Otherwise it commits
+ * (in place: O(KK_R) entries, B only in a fold, which re-represents the same theta).
+ * A scale or coefficient outside [KK_S_MIN, KK_S_MAX] (dd may be 0 or tiny) folds the
+ * buffer and the scale dd_i s_i into B first: B <- dd_i theta_i, s_i = 1.
+ */
+#define KK_LR_OFF_NORM (KK_NB * KK_L)
+#define KK_LR_OFF_S (KK_LR_OFF_NORM + KK_NB)
+#define KK_LR_OFF_N (KK_LR_OFF_S + KK_NB)
+#define KK_LR_OFF_BB (KK_LR_OFF_N + KK_NB)
+#define KK_LR_OFF_BE (KK_LR_OFF_BB + KK_NB)
+#define KK_LR_OFF_EE (KK_LR_OFF_BE + KK_NB)
+#define KK_LR_OFF_C (KK_LR_OFF_EE + KK_NB)
+#define KK_LR_OFF_P (KK_LR_OFF_C + KK_NB * KK_R)
+#define KK_LR_OFF_Q (KK_LR_OFF_P + KK_NB * KK_R * KK_LP)
+#define KK_LR_ND (KK_LR_OFF_Q + KK_NB * KK_R * KK_LQ)
+/* Safe range of |s| and |c|: products of a few of them neither overflow nor underflow. */
+#define KK_S_MIN 1e-100
+#define KK_S_MAX 1e100
+
+static const casadi_int kk_sp_lr[3] = {KK_LR_ND, 1, 1};
+
+static casadi_real kk_dot(const casadi_real *restrict a, const casadi_real *restrict b,
+                          int n) {
+    casadi_real y = 0.0;
+    int k;
+    for (k = 0; k < n; ++k) y += a[k] * b[k];
+    return y;
+}
+
+/* n_i: stored as a double; clamped, so that a state set from outside (SetFMUstate of
+ * foreign bytes) cannot index outside the buffer. */
+static int kk_lr_count(const casadi_real *D, int i) {
+    const casadi_real v = D[KK_LR_OFF_N + i];
+    return v >= 1.0 ? (v < (casadi_real)KK_R ? (int)v : KK_R) : 0;
+}
+
+/* E_i . S for S = p (x) q: sum_r c_r (P_r . p)(Q_r . q). */
+static casadi_real kk_lr_es(const casadi_real *D, int i, int n, const casadi_real *p,
+                            const casadi_real *q) {
+    const casadi_real *c = D + KK_LR_OFF_C + i * KK_R;
+    const casadi_real *pr = D + KK_LR_OFF_P + i * KK_R * KK_LP;
+    const casadi_real *qr = D + KK_LR_OFF_Q + i * KK_R * KK_LQ;
+    casadi_real es = 0.0;
+    int r;
+    for (r = 0; r < n; ++r)
+        es += c[r] * kk_dot(pr + r * KK_LP, p, KK_LP) * kk_dot(qr + r * KK_LQ, q, KK_LQ);
+    return es;
+}
+
+/* T <- scale T + sum_{r<n} coef_r P_r Q_r' in place (pr, qr: n rows of the buffer);
+ * returns ||T||^2. Per stretch of KK_CHUNK columns the sums stay in registers while the
+ * n pairs are added, so T is read and written once. */
+KK_CLONES static casadi_real kk_fold(casadi_real *restrict t, casadi_real scale, int n,
+                                     const casadi_real *restrict coef,
+                                     const casadi_real *restrict pr,
+                                     const casadi_real *restrict qr) {
+    casadi_real part[KK_CHUNK], g[KK_R], acc[KK_CHUNK], sq = 0.0;
+    int a, b, k, r;
+    for (k = 0; k < KK_CHUNK; ++k) part[k] = 0.0;
+    for (a = 0; a < KK_LP; ++a) {
+        casadi_real *row = t + a * KK_LQ;
+        for (r = 0; r < n; ++r) g[r] = coef[r] * pr[r * KK_LP + a];
+        for (b = 0; b + KK_CHUNK <= KK_LQ; b += KK_CHUNK) {
+            for (k = 0; k < KK_CHUNK; ++k) acc[k] = scale * row[b + k];
+            for (r = 0; r < n; ++r) {
+                const casadi_real gr = g[r], *q = qr + r * KK_LQ + b;
+                for (k = 0; k < KK_CHUNK; ++k) acc[k] += gr * q[k];
+            }
+            for (k = 0; k < KK_CHUNK; ++k) {
+                row[b + k] = acc[k];
+                part[k] += acc[k] * acc[k];
+            }
+        }
+        for (; b < KK_LQ; ++b) {
+            casadi_real v = scale * row[b];
+            for (r = 0; r < n; ++r) v += g[r] * qr[r * KK_LQ + b];
+            row[b] = v;
+            sq += v * v;
+        }
+    }
+    for (k = 0; k < KK_CHUNK; ++k) sq += part[k];
+    return sq;
+}
+
+/* Folds block i's buffer and the factor `scale` into B: B <- scale s (B + E), s = 1, empty
+ * buffer, bb = ||B||^2, be = ee = 0 (theta scaled by `scale`). */
+static void kk_lr_fold_block(casadi_real *D, int i, casadi_real scale) {
+    const int n = kk_lr_count(D, i);
+    const casadi_real f = scale * D[KK_LR_OFF_S + i], *c = D + KK_LR_OFF_C + i * KK_R;
+    casadi_real coef[KK_R];
+    int r;
+    for (r = 0; r < n; ++r) coef[r] = f * c[r];
+    D[KK_LR_OFF_BB + i] = kk_fold(D + i * KK_L, f, n, coef, D + KK_LR_OFF_P + i * KK_R * KK_LP,
+                                  D + KK_LR_OFF_Q + i * KK_R * KK_LQ);
+    D[KK_LR_OFF_S + i] = 1.0;
+    D[KK_LR_OFF_N + i] = 0.0;
+    D[KK_LR_OFF_BE + i] = 0.0;
+    D[KK_LR_OFF_EE + i] = 0.0;
+}
+
+static casadi_real kk_lr_norm(casadi_real s, casadi_real bb, casadi_real be, casadi_real ee) {
+    const casadi_real sq = bb + 2.0 * be + ee; /* >= 0 but for rounding */
+    return fabs(s) * sqrt(sq > 0.0 ? sq : 0.0);
+}
+
+/* One step in place on D: theta_i <- dd_i theta_i + gz_i S_i (S_i = p_i (x) q_i, nn_i =
+ * theta_i . S_i before the step). Returns 1 with D unchanged if a new value is not
+ * finite, else 0. */
+static int kk_lr_apply(const casadi_real *p, const casadi_real *q, const casadi_real *dd,
+                       const casadi_real *gz, const casadi_real *nn, casadi_real *D) {
+    casadi_real s_new[KK_NB], c_new[KK_NB], be_new[KK_NB], ee_new[KK_NB];
+    int fold[KK_NB], n_new[KK_NB], i, r;
+    for (i = 0; i < KK_NB; ++i) { /* plan every block; nothing is written yet */
+        const casadi_real *pi = p + i * KK_LP, *qi = q + i * KK_LQ;
+        const casadi_real a = dd[i], b = gz[i], s = D[KK_LR_OFF_S + i];
+        const int n = kk_lr_count(D, i);
+        const casadi_real es = kk_lr_es(D, i, n, pi, qi);
+        const casadi_real ss = kk_dot(pi, pi, KK_LP) * kk_dot(qi, qi, KK_LQ); /* ||S_k||^2 */
+        const casadi_real sn = a * s, c = b / sn, norm = D[KK_LR_OFF_NORM + i];
+        casadi_real sq;
+        fold[i] = !(fabs(sn) >= KK_S_MIN && fabs(sn) <= KK_S_MAX && fabs(c) <= KK_S_MAX);
+        if (!fold[i]) {
+            const casadi_real bs = nn[i] / s - es; /* B . S_k */
+            s_new[i] = sn;
+            c_new[i] = c;
+            n_new[i] = n + 1;
+            be_new[i] = D[KK_LR_OFF_BE + i] + c * bs;
+            ee_new[i] = D[KK_LR_OFF_EE + i] + 2.0 * c * es + c * c * ss;
+            sq = kk_lr_norm(sn, D[KK_LR_OFF_BB + i], be_new[i], ee_new[i]);
+        } else { /* B <- a theta, s = 1, then the pair with c = b */
+            s_new[i] = 1.0;
+            c_new[i] = b;
+            n_new[i] = 1;
+            be_new[i] = b * a * nn[i]; /* (a theta) . S_k */
+            ee_new[i] = b * b * ss;
+            sq = a * a * norm * norm + 2.0 * a * b * nn[i] + b * b * ss; /* ||theta_next||^2 */
+        }
+        if (!(isfinite(sq) && isfinite(ss) && isfinite(s_new[i]) && isfinite(c_new[i]) &&
+              isfinite(be_new[i]) && isfinite(ee_new[i])))
+            return 1;
+    }
+    for (i = 0; i < KK_NB; ++i) { /* commit */
+        const casadi_real *pi = p + i * KK_LP, *qi = q + i * KK_LQ;
+        int slot;
+        if (fold[i]) kk_lr_fold_block(D, i, dd[i]);
+        slot = n_new[i] - 1;
+        D[KK_LR_OFF_C + i * KK_R + slot] = c_new[i];
+        for (r = 0; r < KK_LP; ++r) D[KK_LR_OFF_P + (i * KK_R + slot) * KK_LP + r] = pi[r];
+        for (r = 0; r < KK_LQ; ++r) D[KK_LR_OFF_Q + (i * KK_R + slot) * KK_LQ + r] = qi[r];
+        D[KK_LR_OFF_S + i] = s_new[i];
+        D[KK_LR_OFF_N + i] = (casadi_real)n_new[i];
+        D[KK_LR_OFF_BE + i] = be_new[i];
+        D[KK_LR_OFF_EE + i] = ee_new[i];
+        if (n_new[i] == KK_R) kk_lr_fold_block(D, i, 1.0); /* buffer full */
+        D[KK_LR_OFF_NORM + i] = kk_lr_norm(D[KK_LR_OFF_S + i], D[KK_LR_OFF_BB + i],
+                                           D[KK_LR_OFF_BE + i], D[KK_LR_OFF_EE + i]);
+    }
+    return 0;
+}
+
+/* (P, Q, D) -> nn */
+int gibcosim_lr_out(const casadi_real **arg, casadi_real **res, casadi_int *iw,
+                    casadi_real *w, int mem) {
+    int i;
+    (void)iw; (void)w; (void)mem;
+    if (!res[0]) return 0;
+    for (i = 0; i < KK_NB; ++i) {
+        const casadi_real *p, *q;
+        if (!(arg[0] && arg[1] && arg[2])) {
+            res[0][i] = 0.0;
+            continue;
+        }
+        p = arg[0] + i * KK_LP;
+        q = arg[1] + i * KK_LQ;
+        res[0][i] = arg[2][KK_LR_OFF_S + i] *
+            (kk_bilinear(p, q, arg[2] + i * KK_L) + kk_lr_es(arg[2], i, kk_lr_count(arg[2], i), p, q));
+    }
+    return 0;
+}
+
+/* (P, Q, D, dd, gz, nn) -> D_next; all inputs needed (a null one is an error). */
+int gibcosim_lr_step(const casadi_real **arg, casadi_real **res, casadi_int *iw,
+                     casadi_real *w, int mem) {
+    int k;
+    (void)iw; (void)w; (void)mem;
+    for (k = 0; k < 6; ++k)
+        if (!arg[k]) return 1;
+    if (!res[0]) return 0;
+    for (k = 0; k < KK_LR_ND; ++k) res[0][k] = arg[2][k];
+    return kk_lr_apply(arg[0], arg[1], arg[3], arg[4], arg[5], res[0]);
+}
+
+casadi_int gibcosim_lr_out_n_in(void) { return 3; }
+casadi_int gibcosim_lr_out_n_out(void) { return 1; }
+const casadi_int *gibcosim_lr_out_sparsity_in(casadi_int i) {
+    return i == 0 ? kk_sp_p : i == 1 ? kk_sp_q : i == 2 ? kk_sp_lr : 0;
+}
+const casadi_int *gibcosim_lr_out_sparsity_out(casadi_int i) {
+    return i == 0 ? kk_sp_nb : 0;
+}
+casadi_int gibcosim_lr_step_n_in(void) { return 6; }
+casadi_int gibcosim_lr_step_n_out(void) { return 1; }
+const casadi_int *gibcosim_lr_step_sparsity_in(casadi_int i) {
+    return i == 0 ? kk_sp_p : i == 1 ? kk_sp_q : i == 2 ? kk_sp_lr
+        : (i >= 3 && i <= 5) ? kk_sp_nb : 0;
+}
+const casadi_int *gibcosim_lr_step_sparsity_out(casadi_int i) {
+    return i == 0 ? kk_sp_lr : 0;
+}
+
 #if defined(KK_PREP) && defined(KK_UPDATE)
 int KK_PREP(const casadi_real **arg, casadi_real **res, casadi_int *iw, casadi_real *w,
             int mem);
 
-/* The FMU's discrete update: arg = (x, d, u, p, xi, delta), res[0] = d_next. The
- * wrapper's res array is sized for KK_PREP too; res[0] is restored before returning. */
+/* The FMU's discrete update, in place (StepMapModel.update_in_place, update_needs_output):
+ * arg = (x, d, u, p, xi, delta, y), res[0] = d, the current state, written in place. The
+ * generated KK_PREP (same arguments) gives [P, Q, dd, gz, nn]; nn is the output's
+ * theta . S of this step. Returns non-zero with d unchanged on failure. The wrapper's
+ * res array is sized for KK_PREP too; res[0] is restored before returning. */
 int KK_UPDATE(const casadi_real **arg, casadi_real **res, casadi_int *iw, casadi_real *w,
               int mem) {
-    casadi_real small[KK_NB * (KK_LP + KK_LQ + 2)];
-    casadi_real *d_next = res[0];
-    const casadi_real *kargs[5];
-    casadi_real *kres[2];
+    casadi_real small[KK_NB * (KK_LP + KK_LQ + 3)];
+    casadi_real *d = res[0];
+    const casadi_real *dd = small + KK_NB * (KK_LP + KK_LQ);
     int flag;
+    if (!d) return 1;
     res[0] = small;
     flag = KK_PREP(arg, res, iw, w, mem);
-    res[0] = d_next;
+    res[0] = d;
     if (flag) return flag;
-    kargs[0] = small;
-    kargs[1] = small + KK_NB * KK_LP;
-    kargs[2] = arg[1];
-    kargs[3] = small + KK_NB * (KK_LP + KK_LQ);
-    kargs[4] = kargs[3] + KK_NB;
-    kres[0] = d_next;
-    kres[1] = d_next ? d_next + KK_NB * KK_L : 0;
-    return gibcosim_kron_step(kargs, kres, iw, w, mem);
+    return kk_lr_apply(small, small + KK_NB * KK_LP, dd, dd + KK_NB, dd + 2 * KK_NB, d);
 }
 #endif
+#endif /* KK_R */

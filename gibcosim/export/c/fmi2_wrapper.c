@@ -19,6 +19,17 @@
  *    and writes a spare one (never the committed one). The step commits -- copies
  *    gc_state back and makes the last written buffer the current one -- only if every
  *    state is finite, so a failed step leaves the last good state in place.
+ *  - Two options of a hand-written discrete update (GC_F_UPDATE from the model's extra
+ *    C sources; StepMapModel.update_needs_output / update_in_place):
+ *    GC_UPDATE_NEEDS_Y: the update gets y = out(x, d, u, p) of the same grid point as a
+ *      7th argument (x, d, u, p, xi, delta, y): the cached outputs when nothing moved
+ *      since they were computed, else evaluated for the latest states.
+ *    GC_UPDATE_IN_PLACE: res[0] is the current d itself (arg[1] too) and the update
+ *      writes it in place. Contract: on failure it returns non-zero and leaves d
+ *      unchanged; on success every element of d is finite. So the step uses no spare
+ *      buffer and skips the O(GC_ND) finite check of d; only a doStep with more than one
+ *      grid update (or continuous states integrated after an update) snapshots d into a
+ *      spare first, restored if a later part fails.
  *  - Outputs are cached between fmi2GetReal calls until a call changes the inputs,
  *    parameters, states or time (every such write goes through gc_touch).
  *  - Every error returns fmi2Error with a reason sent to the logger; nothing aborts.
@@ -103,6 +114,19 @@ typedef struct {
  * several grid updates can ping-pong between the spares and keep the current one. */
 #define GC_NDBUF 3
 
+#ifndef GC_UPDATE_NEEDS_Y
+#define GC_UPDATE_NEEDS_Y 0
+#endif
+#ifndef GC_UPDATE_IN_PLACE
+#define GC_UPDATE_IN_PLACE 0
+#endif
+/* Argument slots: the generated functions' need, and 7 for an update that takes y. */
+#if GC_UPDATE_NEEDS_Y && GC_SZ_ARG < 7
+#define GC_N_ARG 7
+#else
+#define GC_N_ARG ALLOC1(GC_SZ_ARG)
+#endif
+
 typedef struct {
     gc_state s;
     int d_cur;     /* index in dbuf of the current discrete states */
@@ -112,7 +136,7 @@ typedef struct {
     char *name;
     int logging_on;
     int me; /* instantiated as fmi2ModelExchange (else fmi2CoSimulation) */
-    const casadi_real *arg[ALLOC1(GC_SZ_ARG)];
+    const casadi_real *arg[GC_N_ARG];
     casadi_real *res[ALLOC1(GC_SZ_RES)];
     casadi_int iw[ALLOC1(GC_SZ_IW)];
     casadi_real w[ALLOC1(GC_SZ_W)];
@@ -375,9 +399,11 @@ static int gc_integrate(gc_instance *c, gc_state *s, const double *d, double t1)
 
 #if GC_ND > 0
 /* Applies the discrete update of grid point k (at t_k = k * noise_step): the next
- * discrete states into dn from d (distinct buffers; CasADi code does not alias). */
+ * discrete states into dn from d (distinct buffers -- CasADi code does not alias --
+ * except for a GC_UPDATE_IN_PLACE update, dn == d); y: the outputs of this grid point
+ * for a GC_UPDATE_NEEDS_Y update, else unused. */
 static int gc_discrete_update(gc_instance *c, gc_state *s, const double *d, double *dn,
-                              int64_t k) {
+                              int64_t k, const double *y) {
     double xi[ALLOC1(GC_NXI)], delta;
     double step = s->p[GC_IDX_NOISE_STEP];
     double t_prev = (double)(k - 1) * step;
@@ -392,6 +418,11 @@ static int gc_discrete_update(gc_instance *c, gc_state *s, const double *d, doub
     c->arg[3] = s->p;
     c->arg[4] = xi;
     c->arg[5] = &delta;
+#if GC_UPDATE_NEEDS_Y
+    c->arg[6] = y;
+#else
+    (void)y;
+#endif
     c->res[0] = dn;
     if (GC_F_UPDATE(c->arg, c->res, c->iw, c->w, 0)) {
         LOG_ERROR(c, "fmi2DoStep: discrete update failed at grid point %lld",
@@ -401,6 +432,24 @@ static int gc_discrete_update(gc_instance *c, gc_state *s, const double *d, doub
     s->k_grid = k;
     return 0;
 }
+
+#if GC_UPDATE_NEEDS_Y
+/* The outputs y = out(x, d, u, p) that an update at the states (s->x, d) gets: the
+ * cached ones (computed and cached if need be) while nothing has moved in this step
+ * (moved = 0: s and d are still the committed states), else evaluated into ybuf.
+ * NULL if the evaluation fails (logged). */
+static const double *gc_update_outputs(gc_instance *c, const gc_state *s, const double *d,
+                                       int moved, double *ybuf) {
+    double *y = moved ? ybuf : c->y;
+    if (!moved && c->y_valid) return c->y;
+    if (gc_eval_out(c, s->x, d, s->u, s->p, y)) {
+        LOG_ERROR(c, "fmi2DoStep: output evaluation for the discrete update failed");
+        return NULL;
+    }
+    if (!moved) c->y_valid = 1;
+    return y;
+}
+#endif
 
 /* Index of the last grid point at or before t (with GC_GRID_EPS slack). */
 static int64_t gc_grid_index(double t, double step) {
@@ -976,7 +1025,12 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint,
     gc_state s;
     double t0 = currentCommunicationPoint, h = communicationStepSize, t_end;
     int latest; /* dbuf index of the latest discrete states of this step */
+    int moved = 0;    /* the states differ from the committed ones (an update or RK4 ran) */
+    int snapshot = 0; /* in-place updates: the spare 1 holds d from before the call */
+    double ybuf[ALLOC1(GC_NY)];
     (void)noSetFMUStatePriorToCurrentPoint;
+    (void)moved;
+    (void)ybuf;
     if (gc_check_cs(c, "fmi2DoStep", P_STEP)) return fmi2Error;
     if (!isfinite(t0) || !isfinite(h) || h < 0.0) {
         LOG_ERROR(c, "fmi2DoStep: need finite t and step size >= 0, got t=%g, h=%g", t0, h);
@@ -1009,30 +1063,52 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint,
             return fmi2Error;
         }
         k_end = gc_grid_index(t_end, step);
+#if GC_UPDATE_IN_PLACE
+        /* An update that fails keeps d; one that succeeded must be undone when a later
+         * part of this call fails: snapshot d then (rare: the communication step is
+         * usually the sample period, and step maps have no continuous states). */
+        if (k_end - s.k_grid > 1 || (GC_NX > 0 && k_end > s.k_grid)) {
+            memcpy(c->dbuf[GC_SPARE(c, 1)], GC_D(c), sizeof c->dbuf[0]);
+            snapshot = 1;
+        }
+#endif
         while (s.k_grid < k_end) {
             double tk = (double)(s.k_grid + 1) * step;
+#if GC_UPDATE_IN_PLACE
+            int target = latest;
+#else
             /* Alternate between the two spares; the current buffer is never written. */
             int target = latest == GC_SPARE(c, 1) ? GC_SPARE(c, 2) : GC_SPARE(c, 1);
+#endif
+            const double *y = NULL;
             if (tk > s.time && gc_integrate(c, &s, c->dbuf[latest], tk)) goto failed;
-            if (gc_discrete_update(c, &s, c->dbuf[latest], c->dbuf[target], s.k_grid + 1))
+            if (tk > s.time && GC_NX > 0) moved = 1;
+#if GC_UPDATE_NEEDS_Y
+            y = gc_update_outputs(c, &s, c->dbuf[latest], moved, ybuf);
+            if (y == NULL) goto failed;
+#endif
+            if (gc_discrete_update(c, &s, c->dbuf[latest], c->dbuf[target], s.k_grid + 1, y))
                 goto failed;
             latest = target;
+            moved = 1;
         }
     }
 #endif
     if (t_end > s.time && gc_integrate(c, &s, c->dbuf[latest], t_end)) goto failed;
     s.time = t_end;
-    if (!gc_all_finite(s.x, GC_NX) || !gc_all_finite(c->dbuf[latest], GC_ND)) {
+    /* An in-place update guarantees finite discrete states (its contract). */
+    if (!gc_all_finite(s.x, GC_NX) ||
+        (!GC_UPDATE_IN_PLACE && !gc_all_finite(c->dbuf[latest], GC_ND))) {
         LOG_ERROR(c, "fmi2DoStep: state is not finite after the step from t=%.17g to %.17g "
                   "(kept the state at t=%.17g)", t0, t_end, t0);
-        c->s.phase = PHASE_ERROR;
-        return fmi2Error;
+        goto failed;
     }
     c->s = s;
     c->d_cur = latest;
     gc_touch(c);
     return fmi2OK;
 failed: /* reason logged where it happened; the state before the step is kept */
+    if (snapshot) memcpy(GC_D(c), c->dbuf[GC_SPARE(c, 1)], sizeof c->dbuf[0]);
     c->s.phase = PHASE_ERROR;
     return fmi2Error;
 }

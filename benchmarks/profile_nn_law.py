@@ -8,10 +8,14 @@ is the call itself):
 
 - ``out``: the output map the FMU calls (generated code calling the kernel's output
   pass);
-- ``update``: the FMU's discrete update ``gibcosim_kron_update`` (the generated CasADi
-  part, then the kernel's update pass written straight into the next state);
-- ``update via CasADi``: the same step as CasADi generates it from ``step`` (the
-  kernel's result lands in a work vector and is copied: what ``update_symbol`` avoids).
+- ``prep``: the generated CasADi part of the FMU's update (core, factors P and Q,
+  σ-modification, anti-windup flags) alone;
+- ``update``: the FMU's discrete update ``gibcosim_lr_update`` on the low-rank state, in
+  place, given the step's outputs (prep, then the buffer update; every R-th call folds
+  the buffer into the base, so the time is the amortised one);
+- ``update via CasADi``: the same step as CasADi generates it from ``step`` (output pass
+  again, the whole state copied into a work vector and out: what ``update_symbol`` and
+  ``update_in_place`` avoid).
 
 Compare with ``bench_controllers.py`` (the whole compiled FMU step). Run from the
 repository root: ``python benchmarks/profile_nn_law.py``.
@@ -28,7 +32,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from gibcosim.control.laws.nn import nn_model
+from gibcosim.control.laws.nn import PREP_SYMBOL, nn_model
 from gibcosim.scenario.loader import load_scenario
 
 FLAGS = {"-O2": ["-O2"],
@@ -63,7 +67,7 @@ def _best_us(call, calls: int) -> float:
     return best * 1e6
 
 
-def main(calls: int = 200) -> None:
+def main(calls: int = 192) -> None:
     scen = load_scenario("scenarios/nn_constant_disturbance.yaml")
     unit = scen.units["controller"]
     model = nn_model(unit, "nn_profile", 0.1)
@@ -88,10 +92,14 @@ def main(calls: int = 200) -> None:
                             "model_cg.c", "kron_kernel.c", "-lm"], check=True, cwd=tmp)
             lib = ctypes.CDLL(str(so))
             y = np.zeros(len(model.outputs))
+            _timer(lib.nn_profile_out, [x, d, u, p], y, n_w)()
             d_next = np.zeros(nd)
+            d_work = d.copy()  # the in-place update's state
+            r = np.zeros(model.extra_maps[PREP_SYMBOL].numel_out())
             rows = {"out": _timer(lib.nn_profile_out, [x, d, u, p], y, n_w),
+                    "prep": _timer(getattr(lib, PREP_SYMBOL), [x, d, u, p, xi, delta, y], r, n_w),
                     "update": _timer(getattr(lib, model.update_symbol),
-                                     [x, d, u, p, xi, delta], d_next, n_w),
+                                     [x, d_work, u, p, xi, delta, y], d_work, n_w),
                     "update via CasADi": _timer(lib.nn_profile_update,
                                                 [x, d, u, p, xi, delta], d_next, n_w)}
             for row, call in rows.items():

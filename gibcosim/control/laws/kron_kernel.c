@@ -29,6 +29,7 @@
  * on any x86-64.
  */
 #include <math.h>
+#include <string.h>
 
 #include "kron_kernel_config.h"
 
@@ -172,8 +173,11 @@ const casadi_int *gibcosim_kron_step_sparsity_out(casadi_int i) {
  * hands the update the outputs of the same step) gives B . S_k = nn_i / s_i - E . S_k.
  *
  * State layout D (KK_LR_ND doubles): B (KK_NB*KK_L, row-major per block), norms, s, n,
- * bb, be, ee (KK_NB each), c (KK_NB*KK_R), buffered P (KK_NB*KK_R*KK_LP), buffered Q
- * (KK_NB*KK_R*KK_LQ). gibcosim.control.laws.nn.lowrank_layout mirrors it.
+ * bb, be, ee, shared (KK_NB each), c (KK_NB*KK_R), buffered P (KK_NB*KK_R*KK_LP),
+ * buffered Q (KK_NB*KK_R*KK_LQ). gibcosim.control.laws.nn.lowrank_layout mirrors it.
+ * shared_i = 1: block i's buffered pairs are block 0's (the blocks share one grid, as
+ * the NN's three outputs do), so while the step's factors are block 0's too, E_i . S_k
+ * reuses block 0's products (P_r . p)(Q_r . q).
  *
  *   gibcosim_lr_out  (P, Q, D)             -> nn     nn_i = theta_i . S_i
  *   gibcosim_lr_step (P, Q, D, dd, gz, nn) -> D_next theta_next_i = dd_i theta_i + gz_i S_i
@@ -192,7 +196,8 @@ const casadi_int *gibcosim_kron_step_sparsity_out(casadi_int i) {
 #define KK_LR_OFF_BB (KK_LR_OFF_N + KK_NB)
 #define KK_LR_OFF_BE (KK_LR_OFF_BB + KK_NB)
 #define KK_LR_OFF_EE (KK_LR_OFF_BE + KK_NB)
-#define KK_LR_OFF_C (KK_LR_OFF_EE + KK_NB)
+#define KK_LR_OFF_SHARED (KK_LR_OFF_EE + KK_NB)
+#define KK_LR_OFF_C (KK_LR_OFF_SHARED + KK_NB)
 #define KK_LR_OFF_P (KK_LR_OFF_C + KK_NB * KK_R)
 #define KK_LR_OFF_Q (KK_LR_OFF_P + KK_NB * KK_R * KK_LP)
 #define KK_LR_ND (KK_LR_OFF_Q + KK_NB * KK_R * KK_LQ)
@@ -202,11 +207,15 @@ const casadi_int *gibcosim_kron_step_sparsity_out(casadi_int i) {
 
 static const casadi_int kk_sp_lr[3] = {KK_LR_ND, 1, 1};
 
-static casadi_real kk_dot(const casadi_real *restrict a, const casadi_real *restrict b,
-                          int n) {
-    casadi_real y = 0.0;
-    int k;
-    for (k = 0; k < n; ++k) y += a[k] * b[k];
+/* a . b with 8 independent partial sums (no long dependency chain; vectorises). */
+static inline casadi_real kk_dot(const casadi_real *restrict a, const casadi_real *restrict b,
+                                 int n) {
+    casadi_real part[8] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0}, y = 0.0;
+    int k = 0, j;
+    for (; k + 8 <= n; k += 8)
+        for (j = 0; j < 8; ++j) part[j] += a[k + j] * b[k + j];
+    for (; k < n; ++k) y += a[k] * b[k];
+    for (j = 0; j < 8; ++j) y += part[j];
     return y;
 }
 
@@ -217,51 +226,132 @@ static int kk_lr_count(const casadi_real *D, int i) {
     return v >= 1.0 ? (v < (casadi_real)KK_R ? (int)v : KK_R) : 0;
 }
 
-/* E_i . S for S = p (x) q: sum_r c_r (P_r . p)(Q_r . q). */
-static casadi_real kk_lr_es(const casadi_real *D, int i, int n, const casadi_real *p,
-                            const casadi_real *q) {
-    const casadi_real *c = D + KK_LR_OFF_C + i * KK_R;
+/* g_r = (P_r . p)(Q_r . q) of block i's first n buffered pairs. */
+KK_CLONES static void kk_lr_products(const casadi_real *D, int i, int n, const casadi_real *p,
+                                     const casadi_real *q, casadi_real *g) {
     const casadi_real *pr = D + KK_LR_OFF_P + i * KK_R * KK_LP;
     const casadi_real *qr = D + KK_LR_OFF_Q + i * KK_R * KK_LQ;
-    casadi_real es = 0.0;
     int r;
-    for (r = 0; r < n; ++r)
-        es += c[r] * kk_dot(pr + r * KK_LP, p, KK_LP) * kk_dot(qr + r * KK_LQ, q, KK_LQ);
-    return es;
+    for (r = 0; r < n; ++r) g[r] = kk_dot(pr + r * KK_LP, p, KK_LP) * kk_dot(qr + r * KK_LQ, q, KK_LQ);
 }
 
+/* 1 if block i's factors of this step are block 0's. */
+static int kk_same_factors(const casadi_real *p, const casadi_real *q, int i) {
+    return memcmp(p, p + i * KK_LP, KK_LP * sizeof *p) == 0 &&
+           memcmp(q, q + i * KK_LQ, KK_LQ * sizeof *q) == 0;
+}
+
+/* es_i = E_i . S_i for S_i = p_i (x) q_i, every block: sum_r c_ir (P_ir . p_i)(Q_ir . q_i),
+ * block 0's products reused where the buffers and the factors are the same. */
+static void kk_lr_es(const casadi_real *D, const casadi_real *p, const casadi_real *q,
+                     casadi_real *es) {
+    casadi_real g0[KK_R], g[KK_R];
+    const int n0 = kk_lr_count(D, 0);
+    int i, r;
+    kk_lr_products(D, 0, n0, p, q, g0);
+    for (i = 0; i < KK_NB; ++i) {
+        const int n = kk_lr_count(D, i);
+        const casadi_real *c = D + KK_LR_OFF_C + i * KK_R, *gi = g0;
+        casadi_real e = 0.0;
+        if (i > 0 && !(D[KK_LR_OFF_SHARED + i] == 1.0 && n == n0 && kk_same_factors(p, q, i))) {
+            kk_lr_products(D, i, n, p + i * KK_LP, q + i * KK_LQ, g);
+            gi = g;
+        }
+        for (r = 0; r < n; ++r) e += c[r] * gi[r];
+        es[i] = e;
+    }
+}
+
+/* Columns [b0, b1) of one row: row <- scale row + sum_{r<n} g_r Q_r; returns the sum of
+ * squares of the new values. */
+static casadi_real kk_fold_part(casadi_real *restrict row, casadi_real scale, int n,
+                                const casadi_real *restrict g, const casadi_real *restrict qr,
+                                int b0, int b1) {
+    casadi_real sq = 0.0;
+    int b, r;
+    for (b = b0; b < b1; ++b) {
+        casadi_real v = scale * row[b];
+        for (r = 0; r < n; ++r) v += g[r] * qr[r * KK_LQ + b];
+        row[b] = v;
+        sq += v * v;
+    }
+    return sq;
+}
+
+#if defined(__GNUC__)
+/* The fold's tiles: 8 rows x 16 columns of sums in sixteen 8-wide vectors (GCC/clang
+ * vector extension: one AVX-512 register each, two AVX2 or four SSE2 ones otherwise)
+ * stay in registers while the n pairs are added, so T is read and written once and each
+ * loaded stretch of Q_r feeds eight rows. (Left to the autovectoriser, the tile spilled.) */
+typedef casadi_real kk_v8 __attribute__((vector_size(64)));
+#if !defined(__clang__)
+#pragma GCC diagnostic ignored "-Wpsabi" /* static helpers, inlined: no ABI crosses */
+#endif
+#define KK_TILE_ROWS 8
+#define KK_TILE_COLS 16
+static inline __attribute__((always_inline)) kk_v8 kk_load8(const casadi_real *p) {
+    kk_v8 v;
+    __builtin_memcpy(&v, p, sizeof v);
+    return v;
+}
+static inline __attribute__((always_inline)) void kk_store8(casadi_real *p, kk_v8 v) { __builtin_memcpy(p, &v, sizeof v); }
+
+/* Columns [0, returned) of the KK_TILE_ROWS rows from t (full tiles); adds their squares to *sq8. */
+static inline __attribute__((always_inline)) int kk_fold_tiles(casadi_real *restrict t, casadi_real scale, int n,
+                                const casadi_real (*g)[KK_R], const casadi_real *restrict qr,
+                                kk_v8 *sq8) {
+    int b, j, r;
+    for (b = 0; b + KK_TILE_COLS <= KK_LQ; b += KK_TILE_COLS) {
+        kk_v8 lo[KK_TILE_ROWS], hi[KK_TILE_ROWS];
+        for (j = 0; j < KK_TILE_ROWS; ++j) {
+            lo[j] = scale * kk_load8(t + j * KK_LQ + b);
+            hi[j] = scale * kk_load8(t + j * KK_LQ + b + 8);
+        }
+        for (r = 0; r < n; ++r) {
+            const kk_v8 q0 = kk_load8(qr + r * KK_LQ + b), q1 = kk_load8(qr + r * KK_LQ + b + 8);
+            for (j = 0; j < KK_TILE_ROWS; ++j) {
+                lo[j] += g[j][r] * q0;
+                hi[j] += g[j][r] * q1;
+            }
+        }
+        for (j = 0; j < KK_TILE_ROWS; ++j) {
+            kk_store8(t + j * KK_LQ + b, lo[j]);
+            kk_store8(t + j * KK_LQ + b + 8, hi[j]);
+            *sq8 += lo[j] * lo[j] + hi[j] * hi[j];
+        }
+    }
+    return b;
+}
+#else
+#define KK_TILE_ROWS 8
+#endif
+
 /* T <- scale T + sum_{r<n} coef_r P_r Q_r' in place (pr, qr: n rows of the buffer);
- * returns ||T||^2. Per stretch of KK_CHUNK columns the sums stay in registers while the
- * n pairs are added, so T is read and written once. */
+ * returns ||T||^2. */
 KK_CLONES static casadi_real kk_fold(casadi_real *restrict t, casadi_real scale, int n,
                                      const casadi_real *restrict coef,
                                      const casadi_real *restrict pr,
                                      const casadi_real *restrict qr) {
-    casadi_real part[KK_CHUNK], g[KK_R], acc[KK_CHUNK], sq = 0.0;
-    int a, b, k, r;
-    for (k = 0; k < KK_CHUNK; ++k) part[k] = 0.0;
-    for (a = 0; a < KK_LP; ++a) {
-        casadi_real *row = t + a * KK_LQ;
-        for (r = 0; r < n; ++r) g[r] = coef[r] * pr[r * KK_LP + a];
-        for (b = 0; b + KK_CHUNK <= KK_LQ; b += KK_CHUNK) {
-            for (k = 0; k < KK_CHUNK; ++k) acc[k] = scale * row[b + k];
-            for (r = 0; r < n; ++r) {
-                const casadi_real gr = g[r], *q = qr + r * KK_LQ + b;
-                for (k = 0; k < KK_CHUNK; ++k) acc[k] += gr * q[k];
-            }
-            for (k = 0; k < KK_CHUNK; ++k) {
-                row[b + k] = acc[k];
-                part[k] += acc[k] * acc[k];
-            }
-        }
-        for (; b < KK_LQ; ++b) {
-            casadi_real v = scale * row[b];
-            for (r = 0; r < n; ++r) v += g[r] * qr[r * KK_LQ + b];
-            row[b] = v;
-            sq += v * v;
-        }
+    casadi_real g[KK_TILE_ROWS][KK_R], sq = 0.0;
+    int a, b, j, r;
+#if defined(__GNUC__)
+    kk_v8 sq8 = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
+#endif
+    for (a = 0; a < KK_LP; a += KK_TILE_ROWS) {
+        const int rows = KK_LP - a < KK_TILE_ROWS ? KK_LP - a : KK_TILE_ROWS;
+        for (j = 0; j < rows; ++j)
+            for (r = 0; r < n; ++r) g[j][r] = coef[r] * pr[r * KK_LP + a + j];
+        b = 0;
+#if defined(__GNUC__)
+        if (rows == KK_TILE_ROWS)
+            b = kk_fold_tiles(t + a * KK_LQ, scale, n, (const casadi_real (*)[KK_R])g, qr, &sq8);
+#endif
+        for (j = 0; j < rows; ++j) /* the columns after the tiles, or a short last tile */
+            sq += kk_fold_part(t + (a + j) * KK_LQ, scale, n, g[j], qr, b, KK_LQ);
     }
-    for (k = 0; k < KK_CHUNK; ++k) sq += part[k];
+#if defined(__GNUC__)
+    for (j = 0; j < 8; ++j) sq += sq8[j];
+#endif
     return sq;
 }
 
@@ -291,13 +381,14 @@ static casadi_real kk_lr_norm(casadi_real s, casadi_real bb, casadi_real be, cas
  * finite, else 0. */
 static int kk_lr_apply(const casadi_real *p, const casadi_real *q, const casadi_real *dd,
                        const casadi_real *gz, const casadi_real *nn, casadi_real *D) {
-    casadi_real s_new[KK_NB], c_new[KK_NB], be_new[KK_NB], ee_new[KK_NB];
-    int fold[KK_NB], n_new[KK_NB], i, r;
+    casadi_real s_new[KK_NB], c_new[KK_NB], be_new[KK_NB], ee_new[KK_NB], es_all[KK_NB];
+    int fold[KK_NB], n_new[KK_NB], shared[KK_NB], i, r;
+    kk_lr_es(D, p, q, es_all);
     for (i = 0; i < KK_NB; ++i) { /* plan every block; nothing is written yet */
         const casadi_real *pi = p + i * KK_LP, *qi = q + i * KK_LQ;
         const casadi_real a = dd[i], b = gz[i], s = D[KK_LR_OFF_S + i];
         const int n = kk_lr_count(D, i);
-        const casadi_real es = kk_lr_es(D, i, n, pi, qi);
+        const casadi_real es = es_all[i];
         const casadi_real ss = kk_dot(pi, pi, KK_LP) * kk_dot(qi, qi, KK_LQ); /* ||S_k||^2 */
         const casadi_real sn = a * s, c = b / sn, norm = D[KK_LR_OFF_NORM + i];
         casadi_real sq;
@@ -322,6 +413,13 @@ static int kk_lr_apply(const casadi_real *p, const casadi_real *q, const casadi_
               isfinite(be_new[i]) && isfinite(ee_new[i])))
             return 1;
     }
+    for (i = 1; i < KK_NB; ++i) { /* block i's pairs stay block 0's: same before, same now */
+        const int before = (n_new[i] == 1 && n_new[0] == 1) ||
+            (D[KK_LR_OFF_SHARED + i] == 1.0 && !fold[i] && !fold[0] &&
+             kk_lr_count(D, i) == kk_lr_count(D, 0));
+        shared[i] = before && kk_same_factors(p, q, i);
+    }
+    shared[0] = 1;
     for (i = 0; i < KK_NB; ++i) { /* commit */
         const casadi_real *pi = p + i * KK_LP, *qi = q + i * KK_LQ;
         int slot;
@@ -334,6 +432,7 @@ static int kk_lr_apply(const casadi_real *p, const casadi_real *q, const casadi_
         D[KK_LR_OFF_N + i] = (casadi_real)n_new[i];
         D[KK_LR_OFF_BE + i] = be_new[i];
         D[KK_LR_OFF_EE + i] = ee_new[i];
+        D[KK_LR_OFF_SHARED + i] = shared[i];
         if (n_new[i] == KK_R) kk_lr_fold_block(D, i, 1.0); /* buffer full */
         D[KK_LR_OFF_NORM + i] = kk_lr_norm(D[KK_LR_OFF_S + i], D[KK_LR_OFF_BB + i],
                                            D[KK_LR_OFF_BE + i], D[KK_LR_OFF_EE + i]);
@@ -344,20 +443,18 @@ static int kk_lr_apply(const casadi_real *p, const casadi_real *q, const casadi_
 /* (P, Q, D) -> nn */
 int gibcosim_lr_out(const casadi_real **arg, casadi_real **res, casadi_int *iw,
                     casadi_real *w, int mem) {
+    casadi_real es[KK_NB];
     int i;
     (void)iw; (void)w; (void)mem;
     if (!res[0]) return 0;
-    for (i = 0; i < KK_NB; ++i) {
-        const casadi_real *p, *q;
-        if (!(arg[0] && arg[1] && arg[2])) {
-            res[0][i] = 0.0;
-            continue;
-        }
-        p = arg[0] + i * KK_LP;
-        q = arg[1] + i * KK_LQ;
-        res[0][i] = arg[2][KK_LR_OFF_S + i] *
-            (kk_bilinear(p, q, arg[2] + i * KK_L) + kk_lr_es(arg[2], i, kk_lr_count(arg[2], i), p, q));
+    if (!(arg[0] && arg[1] && arg[2])) {
+        for (i = 0; i < KK_NB; ++i) res[0][i] = 0.0;
+        return 0;
     }
+    kk_lr_es(arg[2], arg[0], arg[1], es);
+    for (i = 0; i < KK_NB; ++i)
+        res[0][i] = arg[2][KK_LR_OFF_S + i] *
+            (kk_bilinear(arg[0] + i * KK_LP, arg[1] + i * KK_LQ, arg[2] + i * KK_L) + es[i]);
     return 0;
 }
 

@@ -65,7 +65,7 @@ PREP_SYMBOL = "gibcosim_lr_prep"
 LOWRANK_RANK = 16
 #: Order of the low-rank state's parts after B (3 values each, or 3·R·… for the buffers);
 #: mirrors the layout in kron_kernel.c.
-_LOWRANK_SCALARS = ("norms", "s", "n", "bb", "be", "ee")
+_LOWRANK_SCALARS = ("norms", "s", "n", "bb", "be", "ee", "shared")
 
 
 def split_axis(nodes: tuple[int, ...]) -> int:
@@ -81,17 +81,17 @@ def split_axis(nodes: tuple[int, ...]) -> int:
     return k
 
 
-def _kron(factors: list[ca.MX]) -> ca.MX:
+def _kron(factors: list[ca.SX | ca.MX]) -> ca.SX | ca.MX:
     """f₀ ⊗ f₁ ⊗ … (input 0 slowest, as numpy's ``kron``); [1] for no factors."""
     if not factors:
-        return ca.MX(ca.DM.ones(1))
+        return ca.DM.ones(1)
     out = factors[-1]
     for f in reversed(factors[:-1]):
         out = ca.kron(f, out)
     return out
 
 
-def basis_factors(grid: GaussianGrid, Z: ca.MX, split: int) -> tuple[ca.MX, ca.MX]:
+def basis_factors(grid: GaussianGrid, Z: ca.SX | ca.MX, split: int) -> tuple[ca.SX | ca.MX, ca.SX | ca.MX]:
     """(P, Q) with S(Z) = P ⊗ Q, in the numpy evaluation's order of operations for the
     factors (the prefactor folded into the last axis's factor)."""
     zbar = Z * ca.DM(grid._scale) + ca.DM(grid._shift)
@@ -135,10 +135,16 @@ def _update_coefficients(unit: NNBackstepping, u: ca.MX, p: ca.MX, h: ca.MX, z2:
 
 
 def _stacked_factors(unit: NNBackstepping, Z: ca.MX) -> tuple[ca.MX, ca.MX]:
-    """P and Q of each output's grid, stacked in output order (3 blocks each)."""
+    """P and Q of each output's grid, stacked in output order (3 blocks each).
+
+    Built as scalar (SX) expressions, called from the MX graph: the same products in the
+    same order as MX ``kron``, but generated as straight-line C rather than matrix calls
+    (several µs less per evaluation)."""
     approx = unit.approximator
     split = split_axis(approx.grids[0].nodes)
-    pq = [basis_factors(g, Z, split) for g in approx.grids]
+    z = ca.SX.sym("Z", Z.numel())
+    pq = [ca.Function("nn_basis_factors", [z], list(basis_factors(g, z, split)))(Z)
+          for g in approx.grids]
     return (ca.vertcat(*[pq[approx.output_grid[i]][0] for i in range(3)]),
             ca.vertcat(*[pq[approx.output_grid[i]][1] for i in range(3)]))
 
@@ -173,7 +179,8 @@ def nn_maps(unit: NNBackstepping) -> tuple[ca.Function, ca.Function, ca.Function
 
 def lowrank_layout(unit: NNBackstepping, rank: int) -> dict[str, slice]:
     """Where each part of the low-rank state lies in d (as in ``kron_kernel.c``): ``B``
-    (3·l, row-major per block), ``norms``, ``s``, ``n``, ``bb``, ``be``, ``ee`` (3 each),
+    (3·l, row-major per block), ``norms``, ``s``, ``n``, ``bb``, ``be``, ``ee``, ``shared``
+    (3 each),
     ``c`` (3·R), ``P`` (3·R·len P), ``Q`` (3·R·len Q)."""
     nodes = unit.approximator.grids[0].nodes
     split = split_axis(nodes)

@@ -6,6 +6,13 @@ input ``a``; an update injects ``exp(b) - exp(c)`` into element ``idx`` once the
 has reached ``at`` (inf for b = 1000, c = 0; NaN for b = c = 1000; 0 for b = c = 0).
 Outputs: ``d[idx]``, the sum of ``d[1:]`` and ``a + d[0]`` (direct feedthrough).
 
+The same model also runs with its update as hand-written C that works in place and
+takes the step's outputs (``StepMapModel.update_in_place`` / ``update_needs_output``):
+it checks its new values before writing any and fails if the ``y`` it got is not
+``out(u_k, d_k)`` of its own state -- so every test below also checks that the wrapper
+passes the right outputs (cached or, within a multi-update step, fresh) and keeps the
+state before a failed call without spare buffers.
+
 What is checked: a step that makes any one element non-finite fails and keeps the whole
 previous state; several grid updates in one doStep equal single steps byte for byte; the
 serialized state round-trips into another instance and its corruption is detected;
@@ -38,7 +45,30 @@ OUTPUTS = ("d_idx", "sum_d", "a_plus_count")
 QUIET = {"a": 0.5, "idx": 7.0, "b": 0.0, "c": 0.0, "at": 0.0}
 
 
-def big_model(name: str, cflags: tuple[str, ...] = ()) -> StepMapModel:
+#: The in-place update of the same map: arg = (x, d, u, p, xi, delta, y), res[0] = d.
+IN_PLACE_C = f"""
+#include <math.h>
+#define N {N}
+int big_in_place(const double **arg, double **res, long long int *iw, double *w, int mem) {{
+    double *d = res[0];
+    const double *u = arg[2], *y = arg[6], h = arg[5][0];
+    const double inject = d[0] >= u[4] ? exp(u[2]) - exp(u[3]) : 0.0;
+    long i, idx = (u[1] >= 0 && u[1] < N && u[1] == floor(u[1])) ? (long)u[1] : -1;
+    (void)iw; (void)w; (void)mem;
+    if (d != arg[1] || y[2] != u[0] + d[0]) return 1; /* in place; y of this very state */
+    for (i = 0; i < N; ++i) {{ /* check everything before writing anything */
+        const double v = (i == 0 ? d[0] + 1.0 : d[i] + h * u[0]) + (i == idx ? inject : 0.0);
+        if (!isfinite(v)) return 1;
+    }}
+    for (i = 0; i < N; ++i) d[i] = (i == 0 ? d[0] + 1.0 : d[i] + h * u[0]) + (i == idx ? inject : 0.0);
+    return 0;
+}}
+"""
+#: What the log says when a step fails because of a non-finite state.
+FAILED = {False: "state is not finite after the step", True: "discrete update failed at grid point"}
+
+
+def big_model(name: str, cflags: tuple[str, ...] = (), in_place: bool = False) -> StepMapModel:
     """The step map described in the module docstring (MX: loops, not unrolled)."""
     m = StepMapModel(name, sample_period=H, extra_cflags=cflags)
     for n in INPUTS:
@@ -56,15 +86,22 @@ def big_model(name: str, cflags: tuple[str, ...] = ()) -> StepMapModel:
     m.define(output=ca.Function("o", [u, d, p], [out]),
              step=ca.Function("s", [u, d, p, h], [d_next]),
              start=ca.Function("d0", [p], [p[0] * ca.DM.ones(N)]))
+    if in_place:
+        m.extra_sources = {"big_in_place.c": IN_PLACE_C}
+        m.update_symbol = "big_in_place"
+        m.update_needs_output = m.update_in_place = True
     return m
 
 
-@pytest.fixture(scope="module", params=[(), REASSOCIATE], ids=["O2", "O3-reassociate"])
+@pytest.fixture(scope="module", params=[((), False), (REASSOCIATE, False), (REASSOCIATE, True)],
+                ids=["O2", "O3-reassociate", "in-place"])
 def unzipped(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> dict:
-    """{"big": (model description, directory)}, built with the exporter's flags or the NN's."""
+    """{"big": (model description, directory), "in_place": bool}, built with the exporter's
+    flags or the NN's, with the generated update or the hand-written in-place one."""
     path = tmp_path_factory.mktemp("big") / "big.fmu"
-    export_fmu(big_model("big", request.param), path)
-    return extract_all({"big": path}, tmp_path_factory)
+    cflags, in_place = request.param
+    export_fmu(big_model("big", cflags, in_place), path)
+    return extract_all({"big": path}, tmp_path_factory) | {"in_place": in_place}
 
 
 def set_inputs(slave, vr: dict, values: dict) -> None:  # noqa: ANN001
@@ -126,8 +163,9 @@ def test_one_non_finite_element_fails_the_step_and_keeps_the_state(unzipped: dic
     set_inputs(slave, vr, {"b": b, "c": c})
     with pytest.raises(FMICallException):
         slave.doStep(3 * H, H)
-    assert "state is not finite after the step" in log.last()
-    assert "kept the state at t=0.30000000000000004" in log.last()
+    assert FAILED[unzipped["in_place"]] in log.last()
+    if not unzipped["in_place"]:
+        assert "kept the state at t=0.30000000000000004" in log.last()
     assert outputs(slave, vr) == good  # d untouched: d[idx], the sum of d[1:], d[0]
     assert slave.getRealStatus(fmi2LastSuccessfulTime) == 3 * H
     with pytest.raises(FMICallException):
@@ -169,7 +207,9 @@ def test_failure_in_a_later_update_of_one_step_keeps_the_state_before_the_call(u
     set_inputs(slave, vr, {"b": 1000.0, "at": 3.0, "idx": float(N - 1)})  # counter is 1 now
     with pytest.raises(FMICallException):
         slave.doStep(H, 5 * H)
-    assert "not finite" in log.last() and "kept the state at t=0.10000000000000001" in log.last()
+    assert FAILED[unzipped["in_place"]] in log.last()
+    if not unzipped["in_place"]:
+        assert "kept the state at t=0.10000000000000001" in log.last()
     assert outputs(slave, vr) == before_out  # d[N-1], the sum of d[1:], the counter d[0]
     assert slave.getRealStatus(fmi2LastSuccessfulTime) == H
     restored = slave.deSerializeFMUstate(before)

@@ -25,7 +25,7 @@ from gibcosim.export.fmu import export_fmu
 from gibcosim.export.stepmap import StepMapModel, load_externals
 
 #: d_next = d + r with r = [h·u] from the generated toy_prep: the wrapper's update
-#: written by hand, as the NN kernel's gibcosim_kron_update is.
+#: written by hand, as the NN kernel's gibcosim_lr_update is.
 TOY_C = """
 typedef double casadi_real;
 typedef long long int casadi_int;
@@ -98,6 +98,15 @@ def test_update_symbol_needs_a_c_source() -> None:
     model.extra_maps = {"toy prep": model.extra_maps["toy_prep"]}
     with pytest.raises(ModelDefinitionError, match="not a C identifier"):
         model.validate()
+    for option in ("update_needs_output", "update_in_place"):
+        model = _toy(with_symbol=False)
+        setattr(model, option, True)
+        with pytest.raises(ModelDefinitionError, match="set update_symbol too"):
+            model.validate()
+    model = _toy()
+    model.update_needs_output = True  # the extra maps then take y: toy_prep does not
+    with pytest.raises(ModelDefinitionError, match=r"extra map 'toy_prep' takes \[1, 1, 0, 1\]"):
+        model.validate()
 
 
 def test_load_externals_builds_once_and_reports_bad_c(tmp_path: Path) -> None:
@@ -130,9 +139,10 @@ def test_split_axis(nodes, lp_lq) -> None:
 
 
 def test_nn_fmu_update_matches_the_law_step(tmp_path: Path) -> None:
-    """The FMU's hand-written update (gibcosim_kron_update) and output against the law's
-    CasADi maps evaluated in Python, anti-windup on (its prep needs the output pass):
-    equal to 1e-13 over 30 steps with random inputs."""
+    """The FMU's hand-written update (gibcosim_lr_update: low-rank form, in place, given the
+    step's outputs) and output against the law's CasADi maps evaluated in Python (plain
+    θ̂), anti-windup on (its prep needs τ): equal to 1e-13 over 30 steps with random
+    inputs (R = 16: one fold). More in test_nn_lowrank.py."""
     unit = NNBackstepping("c", seed=2, nodes=2, anti_windup=True)
     model = nn_model(unit, "nn_small", 0.1)
     out, step, start = nn_maps(unit)

@@ -105,7 +105,7 @@ def test_update_symbol_needs_a_c_source() -> None:
             model.validate()
     model = _toy()
     model.update_needs_output = True  # the extra maps then take y: toy_prep does not
-    with pytest.raises(ModelDefinitionError, match=r"extra map 'toy_prep' takes \[1, 1, 0, 1\]"):
+    with pytest.raises(ModelDefinitionError, match=r"extra map 'toy_prep' map takes \[1, 1, 0, 1\] .* need \[1, 1, 0, 1, 1\]"):
         model.validate()
 
 

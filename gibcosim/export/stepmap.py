@@ -231,6 +231,10 @@ class StepMapModel:
         if nd == 0:
             raise ModelDefinitionError(
                 f"model '{self.name}': a step map needs at least one state element")
+        if (self.update_needs_output or self.update_in_place) and self.update_symbol is None:
+            raise ModelDefinitionError(
+                f"model '{self.name}': update_needs_output and update_in_place are options "
+                "of a hand-written update; set update_symbol too")
         update_in = [nu, nd, n_p, 1] + ([ny] if self.update_needs_output else [])
         for cname, fn in self.extra_maps.items():
             if not isinstance(cname, str) or not NAME_PATTERN.match(cname) \
@@ -252,10 +256,6 @@ class StepMapModel:
                 f"model '{self.name}': update_symbol {self.update_symbol!r} needs to be a C "
                 "identifier defined in one of extra_sources (.c), not a generated function's "
                 f"name ({', '.join(sorted(generated | set(self.extra_maps)))})")
-        if (self.update_needs_output or self.update_in_place) and self.update_symbol is None:
-            raise ModelDefinitionError(
-                f"model '{self.name}': update_needs_output and update_in_place are options "
-                "of a hand-written update; set update_symbol too")
 
     def functions(self, builtin: list[ca.SX]) -> dict[str, ca.Function]:
         """The wrapper's functions ``init, out, update`` around the step map.

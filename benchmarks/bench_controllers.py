@@ -9,7 +9,12 @@ reported in µs per step, with the ratio native / compiled. ``--suite`` also tim
 10 paper scenarios end to end (no plots), native and with ``compiled: true`` on the
 controller (FMU build excluded: it is cached before timing).
 
+``--baseline KIND=OLD.fmu`` (repeatable) also times another FMU of that controller in
+the same run, e.g. one exported by an earlier version (column ``baseline``, ratio
+``baseline / compiled``).
+
 Run:  python benchmarks/bench_controllers.py [--steps 1000] [--repeats 3] [--suite]
+                                             [--baseline nn_backstepping=OLD.fmu]
 """
 
 from __future__ import annotations
@@ -104,14 +109,25 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=1000)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--suite", action="store_true", help="also time whole scenario runs")
+    ap.add_argument("--baseline", action="append", default=[], metavar="KIND=FMU",
+                    help="also time this FMU of controller KIND (e.g. an older export)")
     args = ap.parse_args()
-    print(f"{'controller':<18}{'native µs/step':>16}{'compiled µs/step':>18}{'ratio':>8}")
+    baselines = dict(b.split("=", 1) for b in args.baseline)
+    unknown = set(baselines) - set(CONTROLLERS)
+    if unknown:
+        ap.error(f"--baseline: unknown controller {sorted(unknown)}; one of {sorted(CONTROLLERS)}")
+    print(f"{'controller':<18}{'native µs/step':>16}{'compiled µs/step':>18}{'ratio':>8}"
+          + (f"{'baseline µs/step':>18}{'baseline/compiled':>19}" if baselines else ""))
     for kind, (name, scen) in CONTROLLERS.items():
         path = SCENARIOS / f"{scen}.yaml"
         fmu = compiled_fmu(native_controller(path, name), H)
         t_native = per_step_us(lambda: native_controller(path, name), args.steps, args.repeats)
         t_fmu = per_step_us(lambda: FmuUnit(name, fmu), args.steps, args.repeats)
-        print(f"{kind:<18}{t_native:>16.1f}{t_fmu:>18.1f}{t_native / t_fmu:>8.2f}")
+        row = f"{kind:<18}{t_native:>16.1f}{t_fmu:>18.1f}{t_native / t_fmu:>8.2f}"
+        if kind in baselines:
+            t_base = per_step_us(lambda: FmuUnit(name, baselines[kind]), args.steps, args.repeats)
+            row += f"{t_base:>18.1f}{t_base / t_fmu:>19.2f}"
+        print(row)
     if args.suite:
         print(f"\n{'scenario':<34}{'native s':>10}{'compiled s':>12}{'ratio':>8}")
         with tempfile.TemporaryDirectory() as tmp:

@@ -17,14 +17,13 @@
  * configuration by nn.py. A null input means zeros and a null output is not wanted
  * (CasADi's convention); outputs must not overlap inputs.
  *
- * With KK_PREP and KK_UPDATE defined (the FMU build), KK_UPDATE is the FMU wrapper's
- * discrete update (x, d, u, p, xi, delta) -> d_next with d = [theta, norms]: the
- * generated KK_PREP (the law's CasADi part, same inputs) gives [P, Q, dd, gz] and the
- * kernel writes theta_next and the norms straight into d_next. (Called through the
- * generated code, the kernel's output would land in a work vector and be copied.)
+ * Those two are the law's definition (nn.py: nn_maps). With KK_R defined, the file also
+ * has the low-rank-buffered form of the same weights (see its section below: one read
+ * pass per step instead of a read and a read-write pass), and with KK_PREP and
+ * KK_UPDATE defined too (the FMU build), the FMU's in-place discrete update on it.
  *
  * Vectorisation: -O3 with -fassociative-math (the short final sums may be reordered);
- * with GCC >= 11 on x86-64 the two passes are cloned for x86-64-v4 (AVX-512) and -v3
+ * with GCC >= 11 on x86-64 the passes are cloned for x86-64-v4 (AVX-512) and -v3
  * (AVX2) and the variant is picked when the library is loaded, so the binary still runs
  * on any x86-64.
  */
@@ -169,6 +168,11 @@ const casadi_int *gibcosim_kron_step_sparsity_out(casadi_int i) {
  *   ||theta_i||^2 = s_i^2 (bb_i + 2 be_i + ee_i),  bb = ||B||^2, be = B . E, ee = ||E||^2,
  *
  * bb computed by the fold, be and ee updated per appended pair from B . S_k and E . S_k.
+ * Precision: the sum has an absolute error of a few eps * (bb + 2|be| + ee), so the norm
+ * is exact to a few eps relative while theta is not much smaller than B + E (E is at
+ * most R steps of adaptation, and the fold resets it; measured <= 1e-15 against the
+ * plain law, tests/test_nn_lowrank.py); a theta cancelled to near zero within R steps
+ * would lose relative precision (the sum is clamped at 0, so never NaN).
  * B . S_k is not recomputed: the step's output nn_i = theta_i . S_i(k) (the wrapper
  * hands the update the outputs of the same step) gives B . S_k = nn_i / s_i - E . S_k.
  *

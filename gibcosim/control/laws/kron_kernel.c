@@ -190,9 +190,9 @@ const casadi_int *gibcosim_kron_step_sparsity_out(casadi_int i) {
  *   gibcosim_lr_step (P, Q, D, dd, gz, nn) -> D_next theta_next_i = dd_i theta_i + gz_i S_i
  *       (nn: the output of the same P, Q and D)
  *
- * The update checks before it writes: the new scalars, the new norm (finite norm =>
- * every weight finite) and the factors (via ||S_k||^2) are computed into temporaries
- * first; on a non-finite value it returns 1 with D unchanged. Otherwise it commits
+ * The update checks before it writes: the new scalars, the new norm (finite and at most
+ * KK_NORM_MAX => every weight finite) and the factors (via ||S_k||^2) are computed into
+ * temporaries first; on a non-finite value it returns 1 with D unchanged. Otherwise it commits
  * (in place: O(KK_R) entries, B only in a fold, which re-represents the same theta).
  * A scale or coefficient outside [KK_S_MIN, KK_S_MAX] (dd may be 0 or tiny) folds the
  * buffer and the scale dd_i s_i into B first: B <- dd_i theta_i, s_i = 1.
@@ -211,6 +211,10 @@ const casadi_int *gibcosim_kron_step_sparsity_out(casadi_int i) {
 /* Safe range of |s| and |c|: products of a few of them neither overflow nor underflow. */
 #define KK_S_MIN 1e-100
 #define KK_S_MAX 1e100
+/* Largest ||theta_i|| an update accepts: with |s|, |c| in range, every term of a fold
+ * (and so every weight) then stays far from overflow, so a finite norm below it means
+ * a finite state. Weights beyond it have diverged; the step fails (FMU: state kept). */
+#define KK_NORM_MAX 1e150
 
 static const casadi_int kk_sp_lr[3] = {KK_LR_ND, 1, 1};
 
@@ -398,7 +402,7 @@ static int kk_lr_apply(const casadi_real *p, const casadi_real *q, const casadi_
         const casadi_real es = es_all[i];
         const casadi_real ss = kk_dot(pi, pi, KK_LP) * kk_dot(qi, qi, KK_LQ); /* ||S_k||^2 */
         const casadi_real sn = a * s, c = b / sn, norm = D[KK_LR_OFF_NORM + i];
-        casadi_real sq;
+        casadi_real norm_new;
         fold[i] = !(fabs(sn) >= KK_S_MIN && fabs(sn) <= KK_S_MAX && fabs(c) <= KK_S_MAX);
         if (!fold[i]) {
             const casadi_real bs = nn[i] / s - es; /* B . S_k */
@@ -407,18 +411,18 @@ static int kk_lr_apply(const casadi_real *p, const casadi_real *q, const casadi_
             n_new[i] = n + 1;
             be_new[i] = D[KK_LR_OFF_BE + i] + c * bs;
             ee_new[i] = D[KK_LR_OFF_EE + i] + 2.0 * c * es + c * c * ss;
-            sq = kk_lr_norm(sn, D[KK_LR_OFF_BB + i], be_new[i], ee_new[i]);
+            norm_new = kk_lr_norm(sn, D[KK_LR_OFF_BB + i], be_new[i], ee_new[i]);
         } else { /* B <- a theta, s = 1, then the pair with c = b */
             s_new[i] = 1.0;
             c_new[i] = b;
             n_new[i] = 1;
             be_new[i] = b * a * nn[i]; /* (a theta) . S_k */
             ee_new[i] = b * b * ss;
-            sq = a * a * norm * norm + 2.0 * a * b * nn[i] + b * b * ss; /* ||theta_next||^2 */
+            norm_new = kk_lr_norm(1.0, a * a * norm * norm, a * b * nn[i], b * b * ss);
         }
-        if (!(isfinite(sq) && isfinite(ss) && isfinite(s_new[i]) && isfinite(c_new[i]) &&
-              isfinite(be_new[i]) && isfinite(ee_new[i])))
-            return 1;
+        if (!(norm_new <= KK_NORM_MAX && isfinite(ss) && isfinite(s_new[i]) &&
+              isfinite(c_new[i]) && isfinite(be_new[i]) && isfinite(ee_new[i])))
+            return 1; /* (a NaN norm fails the comparison too) */
     }
     for (i = 1; i < KK_NB; ++i) { /* block i's pairs stay block 0's: same before, same now */
         const int before = (n_new[i] == 1 && n_new[0] == 1) ||

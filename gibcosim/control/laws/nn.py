@@ -1,7 +1,8 @@
 """The RBF-NN backstepping law of :class:`gibcosim.control.nn_backstepping.NNBackstepping`
 as a CasADi step map.
 
-State: d = [θ̂ (3 × l, row-major as in the numpy unit: θ̂₁ first), ‖θ̂ᵢ‖ (3)].
+State of :func:`nn_maps`: d = [θ̂ (3 × l, row-major as in the numpy unit: θ̂₁ first),
+‖θ̂ᵢ‖ (3)]; of the FMU: the low-rank form, :func:`lowrank_layout`.
 
 The basis S(Z) of a tensor grid is the Kronecker product of its 9 per-axis Gaussian
 factor vectors, so it splits as S = P ⊗ Q: P of the first axes, Q of the last ones

@@ -2,10 +2,12 @@
 compiled FMU, same run.
 
 For every controller (the one configured in a paper scenario), both forms are stepped
-through the same public Unit API the master uses -- ``set`` the inputs, ``get`` every
-output, ``do_step`` -- over the same input sequence (a decaying oscillation around the
-scenario's start, so the RBF grid is exercised), and the best of ``--repeats`` runs is
-reported in µs per step, with the ratio native / compiled. ``--suite`` also times the
+through the Unit API the Python master uses -- set the inputs, get every output, do_step,
+through prepared accessors -- over the same input sequence (a decaying oscillation around
+the scenario's start, so the RBF grid is exercised), and the best of ``--repeats`` runs is
+reported in µs per step, with the ratio native / compiled. The ``raw FMI`` column steps the
+compiled FMU by raw ctypes calls (set, get, get, doStep, as ``bench_fmu_calls.py``): close
+to what the compiled master loop pays for it. ``--suite`` also times the
 10 paper scenarios end to end (``run_scenario``: load, run, results files; no plots),
 native and with ``compiled: true`` on the controller, best of ``--repeats`` runs each
 (FMU build excluded: it is cached before timing).
@@ -72,7 +74,8 @@ def native_controller(scenario: Path, unit_name: str = "controller") -> Unit:
 
 
 def per_step_us(make: Callable[[], Unit], steps: int, repeats: int) -> float:
-    """Best µs per (set, get, do_step) over ``repeats`` fresh units of ``steps`` steps."""
+    """Best µs per (set, get, do_step) over ``repeats`` fresh units of ``steps`` steps,
+    through the accessors the Python master uses."""
     best = float("inf")
     for _ in range(repeats):
         unit = make()
@@ -83,13 +86,33 @@ def per_step_us(make: Callable[[], Unit], steps: int, repeats: int) -> float:
         outs = np.array([v.vr for v in unit.variables() if v.causality is Causality.OUTPUT])
         in_refs = np.array([v.vr for v in ins])
         seq = inputs_sequence([v.name for v in ins], steps)
+        # the master's hot path: prepared accessors (an FMU's are preallocated ctypes buffers)
+        acc_in, acc_out = unit.accessor(in_refs), unit.accessor(outs)
         t0 = time.perf_counter()
         for k in range(steps):
-            unit.set(in_refs, seq[k])
-            unit.get(outs)
+            unit.set_from(acc_in, seq[k])
+            unit.get_into(acc_out)
             unit.do_step(k * H, H)
         best = min(best, (time.perf_counter() - t0) / steps)
         unit.terminate()
+    return best * 1e6
+
+
+def raw_fmi_us(fmu: Path, steps: int, repeats: int) -> float:
+    """Best µs per master step of raw FMI calls (set, get, get, doStep through ctypes with
+    fixed argtypes, as ``bench_fmu_calls.py``): what the compiled master loop pays, plus
+    the ctypes call cost."""
+    from bench_fmu_calls import RawFmu  # beside this script
+
+    best = float("inf")
+    with tempfile.TemporaryDirectory() as tmp:
+        raw = RawFmu(fmu, Path(tmp), H, steps)
+        loop = raw.loops()["master step"]
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            loop(steps)
+            best = min(best, (time.perf_counter() - t0) / steps)
+        raw.close()
     return best * 1e6
 
 
@@ -140,13 +163,16 @@ def main() -> None:
     if unknown:
         ap.error(f"--baseline: unknown controller {sorted(unknown)}; one of {sorted(CONTROLLERS)}")
     print(f"{'controller':<18}{'native µs/step':>16}{'compiled µs/step':>18}{'ratio':>8}"
+          f"{'raw FMI µs/step':>17}{'ratio':>8}"
           + (f"{'baseline µs/step':>18}{'baseline/compiled':>19}" if baselines else ""))
     for kind, (name, scen) in CONTROLLERS.items():
         path = SCENARIOS / f"{scen}.yaml"
         fmu = compiled_fmu(native_controller(path, name), H)
         t_native = per_step_us(lambda: native_controller(path, name), args.steps, args.repeats)
         t_fmu = per_step_us(lambda: FmuUnit(name, fmu), args.steps, args.repeats)
-        row = f"{kind:<18}{t_native:>16.1f}{t_fmu:>18.1f}{t_native / t_fmu:>8.2f}"
+        t_raw = raw_fmi_us(fmu, args.steps, args.repeats)
+        row = (f"{kind:<18}{t_native:>16.1f}{t_fmu:>18.1f}{t_native / t_fmu:>8.2f}"
+               f"{t_raw:>17.1f}{t_native / t_raw:>8.2f}")
         if kind in baselines:
             t_base = per_step_us(lambda: FmuUnit(name, baselines[kind]), args.steps, args.repeats)
             row += f"{t_base:>18.1f}{t_base / t_fmu:>19.2f}"

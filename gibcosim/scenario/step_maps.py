@@ -10,7 +10,6 @@ like the unit classes of :mod:`gibcosim.scenario.registry`.
 
 from __future__ import annotations
 
-import dataclasses
 import enum
 import hashlib
 import importlib
@@ -19,7 +18,7 @@ import os
 import re
 import struct
 import types
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -170,7 +169,7 @@ def _feed(h: Any, value: Any, seen: set[int], depth: int = 0) -> None:
         h.update(f"{type(value).__name__}[{len(value)}];".encode())
         for item in value:
             _feed(h, item, seen, depth + 1)
-    elif isinstance(value, (dict, type(os.environ))) or hasattr(value, "items") and hasattr(value, "keys"):
+    elif isinstance(value, Mapping):
         items = list(value.items())
         h.update(f"map[{len(items)}];".encode())
         for k, v in sorted(items, key=lambda kv: repr(kv[0])):
@@ -178,7 +177,7 @@ def _feed(h: Any, value: Any, seen: set[int], depth: int = 0) -> None:
             _feed(h, v, seen, depth + 1)
     elif isinstance(value, (set, frozenset)):
         _feed(h, sorted(value, key=repr), seen, depth + 1)
-    elif dataclasses.is_dataclass(value) or hasattr(value, "__dict__") or hasattr(value, "__slots__"):
+    elif hasattr(value, "__dict__") or hasattr(value, "__slots__"):  # dataclasses included
         if id(value) in seen:
             h.update(b"cycle;")
             return
